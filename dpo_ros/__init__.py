@@ -1,0 +1,1 @@
+"""Deterministic Policy Optimization for ROS 2."""

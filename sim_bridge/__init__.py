@@ -1,0 +1,1 @@
+"""MuJoCo point-robot world and its ROS 2 bridge node."""
