@@ -1,0 +1,87 @@
+"""Bounded δ-MDP for L_Δ > 0 (eqs. 4.20, 4.23–4.24).
+
+Each fictitious next state is only known to lie in a hyper-rectangle of
+half-width L_Δ‖s − s̃‖ around s̃ + Δ(s, a). A fictitious sample whose box lies
+in one successor counts toward that successor's lower probability; it counts
+toward the upper probability of every successor its box touches.
+
+Reward and termination of a box are taken at its corners: the sink is a
+possible successor when any corner is terminal, the grid cells only when not
+all corners are, and the reward is the lowest corner reward (risk-averse, exact
+for rewards monotone along each axis such as Minigolf's).
+"""
+from __future__ import annotations
+
+from itertools import product
+
+import numpy as np
+
+from .abstract_mdp import AbstractMDP, CellIndex, TaskModel, fictitious_terminal
+from .batch import Batch
+from .grid import StateGrid
+from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, same_cell_pairs
+from .point_models import cell_or_sample_reward, delta_next
+
+MAX_OUTCOMES = 50_000_000
+
+
+def build_interval_mdp(batch: Batch, grid: StateGrid, task: TaskModel, lipschitz: float,
+                       chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> AbstractMDP:
+    if lipschitz < 0:
+        raise ValueError(f"interval model needs lipschitz >= 0, got {lipschitz}")
+    index = CellIndex(batch, grid)
+    n, n_cols = len(batch), index.n_cells + 2
+    low_parts, high_parts = [], []
+    reward_sum = np.zeros(n) if task.reward_fn is not None else None
+    rank_to_sample = np.empty(n, np.int64)
+    n_fictitious = 0
+    for chunk in same_cell_pairs(index.sample_cell, index.sample_cell, chunk_pairs=chunk_pairs):
+        i, j = chunk.left, chunk.right
+        rank_to_sample[chunk.right_rank] = j
+        centre = delta_next(batch, i, j)
+        radius = lipschitz * np.linalg.norm(batch.states[i] - batch.states[j], axis=1)[:, None]
+        pair, cols, corner_reward = _box_outcomes(batch, grid, index, task, i, j, centre - radius, centre + radius)
+        keys = np.unique(pair * n_cols + cols)  # a successor counts once per fictitious sample
+        pair, cols = keys // n_cols, keys % n_cols
+        single = np.bincount(pair, minlength=len(i))[pair] == 1
+        rank = chunk.right_rank[pair]
+        high_parts.append(count_pairs(rank, cols, n_cols))
+        low_parts.append(count_pairs(rank[single], cols[single], n_cols))
+        for part in (high_parts[-1], low_parts[-1]):
+            part[0][:] = rank_to_sample[part[0]]
+        if reward_sum is not None:
+            reward_sum += np.bincount(j, weights=corner_reward, minlength=n)
+        n_fictitious += len(i)
+    rows, cols, high = (np.concatenate(x) for x in zip(*high_parts))
+    low_rows, low_cols, low_counts = (np.concatenate(x) for x in zip(*low_parts))
+    order = np.lexsort((cols, rows))
+    rows, cols, high = rows[order], cols[order], high[order]
+    keys = rows * n_cols + cols
+    low = np.zeros_like(high)
+    low[np.searchsorted(keys, low_rows * n_cols + low_cols)] = low_counts
+    per_action = index.samples_per_cell[index.sample_cell]
+    return AbstractMDP(cell_ids=index.cell_ids, sample_cell=index.sample_cell,
+                       reward=cell_or_sample_reward(index, reward_sum, per_action), rows=rows, cols=cols,
+                       prob_low=low / per_action[rows], prob_high=high / per_action[rows], interval=True,
+                       n_fictitious=n_fictitious)
+
+
+def _box_outcomes(batch, grid, index, task, i, j, lower, upper):
+    """(pair, column) entries for every successor a box may reach, and its pessimistic reward."""
+    corners = [np.where(np.array(choice, bool), upper, lower) for choice in product((0, 1), repeat=grid.ndim)]
+    terminal = np.stack([fictitious_terminal(task, batch, j, c) for c in corners])
+    any_terminal, all_terminal = terminal.any(axis=0), terminal.all(axis=0)
+    corner_reward = None
+    if task.reward_fn is not None:
+        corner_reward = np.min([task.reward_fn(batch.states[i], batch.actions[j], c) for c in corners], axis=0)
+    c_low, c_high = grid.coord_ranges(lower, upper)
+    span = c_high - c_low
+    n_out = np.prod(span + 1, axis=1) * ~all_terminal + any_terminal
+    if n_out.sum() > MAX_OUTCOMES:
+        raise ValueError(f"interval boxes touch {int(n_out.sum())} cells; lower lipschitz or use a coarser grid")
+    pairs, cols = [np.flatnonzero(any_terminal)], [np.full(int(any_terminal.sum()), index.n_cells)]
+    for offset in product(*(range(int(s) + 1) for s in span.max(axis=0))):
+        hit = np.flatnonzero(np.all(span >= offset, axis=1) & ~all_terminal)
+        pairs.append(hit)
+        cols.append(index.columns_of_ids(grid.ids_from_coords(c_low[hit] + np.asarray(offset))))
+    return np.concatenate(pairs), np.concatenate(cols), corner_reward

@@ -1,0 +1,90 @@
+"""Vectorised enumeration of same-cell sample pairs.
+
+Every δ-MDP estimator pairs each visited state s̃ of a cell with each action
+taken anywhere in that cell; the cost is Σ_cells k², so the pairs are built
+with array arithmetic, in bounded chunks, never with a Python loop per sample.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+DEFAULT_CHUNK_PAIRS = 1 << 21
+
+
+@dataclass(frozen=True)
+class PairChunk:
+    """Pairs (left[p], right[p]) of sample indices that share a cell.
+
+    Pairs are ordered left-major: all partners of one left sample are
+    contiguous, in increasing right-sample order. ``segment_starts`` indexes
+    the first pair of each left sample in the chunk.
+    """
+
+    left: np.ndarray
+    right: np.ndarray
+    segment_starts: np.ndarray
+    right_rank: np.ndarray  # position of the right sample in cell-sorted order: compact within a chunk
+
+
+def _groups(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    order = np.argsort(cells, kind="stable")
+    uniq, starts, counts = np.unique(cells[order], return_index=True, return_counts=True)
+    return order, uniq, np.stack([starts, counts], axis=1)
+
+
+def same_cell_pairs(left_cells: np.ndarray, right_cells: np.ndarray, left_index: np.ndarray | None = None,
+                    right_index: np.ndarray | None = None,
+                    chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> Iterator[PairChunk]:
+    """Yield all (l, r) with left_cells[l] == right_cells[r], chunked by whole cells.
+
+    ``left_index``/``right_index`` map positions to sample ids (default: identity).
+    Cells present on the left but absent on the right produce no pairs.
+    """
+    left_index = np.arange(len(left_cells)) if left_index is None else np.asarray(left_index)
+    right_index = np.arange(len(right_cells)) if right_index is None else np.asarray(right_index)
+    l_order, l_cells, l_groups = _groups(np.asarray(left_cells))
+    r_order, r_cells, r_groups = _groups(np.asarray(right_cells))
+    common, l_pos, r_pos = np.intersect1d(l_cells, r_cells, assume_unique=True, return_indices=True)
+    l_start, l_count = l_groups[l_pos, 0], l_groups[l_pos, 1]
+    r_start, r_count = r_groups[r_pos, 0], r_groups[r_pos, 1]
+    n_pairs = l_count * r_count
+    cumulative = np.cumsum(n_pairs)
+    first = 0
+    while first < len(common):
+        # Whole cells per chunk, at least one even if it alone exceeds the budget.
+        budget_end = (cumulative[first - 1] if first else 0) + chunk_pairs
+        last = max(first + 1, int(np.searchsorted(cumulative, budget_end, side="right")))
+        sl = slice(first, last)
+        yield _chunk(l_order, r_order, l_start[sl], l_count[sl], r_start[sl], r_count[sl], n_pairs[sl],
+                     left_index, right_index)
+        first = last
+
+
+def _chunk(l_order, r_order, l_start, l_count, r_start, r_count, n_pairs, left_index, right_index) -> PairChunk:
+    total = int(n_pairs.sum())
+    group = np.repeat(np.arange(len(n_pairs)), n_pairs)
+    offset = np.arange(total) - np.repeat(np.cumsum(n_pairs) - n_pairs, n_pairs)
+    width = r_count[group]
+    left_local, right_local = np.divmod(offset, width)
+    right_rank = r_start[group] + right_local
+    left = left_index[l_order[l_start[group] + left_local]]
+    right = right_index[r_order[right_rank]]
+    segment_starts = np.flatnonzero(right_local == 0)
+    return PairChunk(left=left, right=right, segment_starts=segment_starts, right_rank=right_rank)
+
+
+def count_pairs(rows: np.ndarray, cols: np.ndarray, n_cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unique (row, col) pairs with their multiplicity, sorted by row then col."""
+    keys = rows.astype(np.int64) * n_cols + cols
+    lo, hi = (int(keys.min()), int(keys.max())) if len(keys) else (0, -1)
+    if hi - lo < 8 * len(keys) + 1024:
+        # Dense counting is O(n) when the key range is compact, as it is per cell chunk.
+        counts = np.bincount(keys - lo, minlength=hi - lo + 1)
+        uniq = np.flatnonzero(counts)
+        counts, uniq = counts[uniq], uniq + lo
+    else:
+        uniq, counts = np.unique(keys, return_counts=True)
+    return uniq // n_cols, uniq % n_cols, counts.astype(np.float64)

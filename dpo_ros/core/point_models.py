@@ -1,0 +1,75 @@
+"""δ-MDP estimation from exact fictitious samples: ``delta`` (L_Δ = 0, eq. 4.12) and ``linear`` (eq. 4.17)."""
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+import numpy as np
+
+from .abstract_mdp import AbstractMDP, CellIndex, TaskModel, fictitious_terminal
+from .batch import Batch
+from .grid import StateGrid
+from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, same_cell_pairs
+
+# next_state(batch, state_sample, action_sample) -> fictitious next states s̃'
+FictitiousNext = Callable[[Batch, np.ndarray, np.ndarray], np.ndarray]
+
+
+def delta_next(batch: Batch, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """L_Δ = 0: the state change of sample j applied in state s_i."""
+    return batch.states[i] + (batch.next_states[j] - batch.states[j])
+
+
+def linear_next(a_matrix: np.ndarray) -> FictitiousNext:
+    """Known dynamics matrix A: s̃' = s̃ + (s' − s) + (A − I)(s̃ − s) (eq. 4.17)."""
+    a_minus_i = np.asarray(a_matrix, float) - np.eye(len(a_matrix))
+
+    def next_state(batch: Batch, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        offset = batch.states[i] - batch.states[j]
+        return delta_next(batch, i, j) + offset @ a_minus_i.T
+
+    return next_state
+
+
+def successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, next_state: FictitiousNext,
+                     chunk_pairs: int = DEFAULT_CHUNK_PAIRS):
+    """Counts of fictitious successors per abstract action, plus summed fictitious rewards.
+
+    Returns (index, rows, cols, counts, reward_sum, n_fictitious); reward_sum is
+    None when the task has no reward function.
+    """
+    index = CellIndex(batch, grid)
+    n = len(batch)
+    rows, cols, counts = [], [], []
+    reward_sum = np.zeros(n) if task.reward_fn is not None else None
+    rank_to_sample = np.empty(n, np.int64)
+    n_fictitious = 0
+    for chunk in same_cell_pairs(index.sample_cell, index.sample_cell, chunk_pairs=chunk_pairs):
+        i, j = chunk.left, chunk.right
+        ns = next_state(batch, i, j)
+        succ = index.columns(ns, fictitious_terminal(task, batch, j, ns))
+        rank_to_sample[chunk.right_rank] = j
+        r, c, k = count_pairs(chunk.right_rank, succ, index.n_cells + 2)
+        rows.append(rank_to_sample[r]), cols.append(c), counts.append(k)
+        if reward_sum is not None:
+            reward_sum += np.bincount(j, weights=task.reward_fn(batch.states[i], batch.actions[j], ns), minlength=n)
+        n_fictitious += len(i)
+    rows, cols, counts = np.concatenate(rows), np.concatenate(cols), np.concatenate(counts)
+    order = np.lexsort((cols, rows))
+    return index, rows[order], cols[order], counts[order], reward_sum, n_fictitious
+
+
+def build_point_mdp(batch: Batch, grid: StateGrid, task: TaskModel, next_state: FictitiousNext = delta_next,
+                    chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> AbstractMDP:
+    """Empirical δ-MDP of eq. 4.12 over real and fictitious samples."""
+    index, rows, cols, counts, reward_sum, n_fict = successor_counts(batch, grid, task, next_state, chunk_pairs)
+    per_action = index.samples_per_cell[index.sample_cell]
+    prob = counts / per_action[rows]
+    reward = cell_or_sample_reward(index, reward_sum, per_action)
+    return AbstractMDP(cell_ids=index.cell_ids, sample_cell=index.sample_cell, reward=reward, rows=rows,
+                       cols=cols, prob_low=prob, prob_high=prob, interval=False, n_fictitious=n_fict)
+
+
+def cell_or_sample_reward(index: CellIndex, reward_sum: Optional[np.ndarray], per_action: np.ndarray) -> np.ndarray:
+    if reward_sum is None:
+        return index.mean_cell_reward[index.sample_cell]
+    return reward_sum / per_action

@@ -1,0 +1,1 @@
+"""Vectorised numpy tasks of the thesis experiments."""

@@ -1,0 +1,75 @@
+"""Batched episodes of a vectorised task, padded to the horizon."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..core import Batch
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """Per-episode arrays (E, T, ·); ``alive[e, t]`` is True where step t of episode e happened."""
+
+    states: np.ndarray
+    raw_actions: np.ndarray  # what the behaviour policy asked for
+    actions: np.ndarray  # what was executed (clipped)
+    rewards: np.ndarray
+    next_states: np.ndarray
+    terminal: np.ndarray
+    alive: np.ndarray
+    failed: np.ndarray  # (E,) bool
+
+    def discounted_returns(self, gamma: float) -> np.ndarray:
+        discount = gamma ** np.arange(self.rewards.shape[1])
+        return np.sum(np.where(self.alive, self.rewards, 0.0) * discount, axis=1)
+
+    def to_batch(self) -> Batch:
+        e, t = np.nonzero(self.alive)  # row-major: episode by episode, in time order
+        return Batch(states=self.states[e, t], actions=self.actions[e, t], rewards=self.rewards[e, t],
+                     next_states=self.next_states[e, t], terminal=self.terminal[e, t],
+                     episode=e.astype(np.int64), timestep=t.astype(np.int64))
+
+
+def rollout(env, behaviour: Callable[[np.ndarray, int], np.ndarray], n_episodes: int,
+            rng: np.random.Generator) -> Rollout:
+    """Run n_episodes in lockstep; ``behaviour(states (E, N), t) -> actions (E, D)``.
+
+    Finished episodes are not stepped again; their padded entries hold the
+    last state and zero reward, masked by ``alive``.
+    """
+    horizon = env.horizon
+    state = env.reset(n_episodes, rng)
+    dim_a = len(env.action_low)
+    shape = (n_episodes, horizon)
+    out = {k: np.zeros(shape + (state.shape[1],)) for k in ("states", "next_states")}
+    raw = np.zeros(shape + (dim_a,))
+    executed = np.zeros(shape + (dim_a,))
+    rewards = np.zeros(shape)
+    terminal = np.zeros(shape, bool)
+    alive = np.zeros(shape, bool)
+    failed = np.zeros(n_episodes, bool)
+    running = np.ones(n_episodes, bool)
+    for t in range(horizon):
+        idx = np.flatnonzero(running)
+        if len(idx) == 0:
+            break
+        s = state[idx]
+        a = behaviour(s, t) if len(idx) == n_episodes else behaviour_subset(behaviour, s, t, idx)
+        nxt, r, term, a_exec = env.step(s, a)
+        out["states"][idx, t], out["next_states"][idx, t] = s, nxt
+        raw[idx, t], executed[idx, t], rewards[idx, t], terminal[idx, t], alive[idx, t] = a, a_exec, r, term, True
+        failed[idx] |= env.failed(nxt)
+        state[idx] = nxt
+        running[idx] = ~term
+    return Rollout(states=out["states"], raw_actions=raw, actions=executed, rewards=rewards,
+                   next_states=out["next_states"], terminal=terminal, alive=alive, failed=failed)
+
+
+def behaviour_subset(behaviour, states, t, idx):
+    """Behaviours that depend on the episode (PGPE's per-episode θ) receive the episode ids."""
+    if getattr(behaviour, "per_episode", False):
+        return behaviour(states, t, idx)
+    return behaviour(states, t)
