@@ -1,0 +1,1 @@
+"""Offline experiment runner, summaries and plots (thesis chapter 6)."""

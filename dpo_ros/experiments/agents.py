@@ -1,0 +1,46 @@
+"""Learners behind one interface, so the runner treats DPO and its randomised baselines alike.
+
+An agent gives the behaviour for one batch (``behaviour(rng)``), learns from
+the batch's rollout, and counts how many executed actions were drawn at random.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..tasks.rollout import Rollout
+from .setups import TaskSetup, make_dpo
+
+
+class DPOAgent:
+    """The deterministic learner: behaviour is clip(π_θ(s)), no random draw anywhere."""
+
+    def __init__(self, config: dict, setup: TaskSetup) -> None:
+        self.setup = setup
+        self.dpo = make_dpo(config, setup)
+        self.last_report = None
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.dpo.theta
+
+    def behaviour(self, rng: np.random.Generator):
+        policy, theta = self.setup.policy, self.dpo.theta.copy()
+        return lambda states, t: policy.act(theta, states)
+
+    def learn(self, rollout: Rollout) -> None:
+        _, self.last_report = self.dpo.update(rollout.to_batch())
+
+    @staticmethod
+    def random_actions(rollout: Rollout) -> int:
+        return 0
+
+
+AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent}
+
+
+def make_agent(config: dict, setup: TaskSetup):
+    try:
+        cls = AGENTS[config["algo"]]
+    except KeyError:
+        raise ValueError(f"algorithm {config['algo']!r} has no agent; known: {', '.join(AGENTS)}") from None
+    return cls(config, setup)

@@ -1,0 +1,79 @@
+"""Figures of chapter 6 from summary.json files: mean curves with 95 % bootstrapped bands."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+BOOTSTRAP_SAMPLES = 2000
+
+
+def bootstrap_band(curves: np.ndarray, level: float = 0.95, samples: int = BOOTSTRAP_SAMPLES):
+    """Mean over seeds (rows) and a percentile bootstrap interval per iteration."""
+    rng = np.random.default_rng(0)  # fixed: the same summaries always give the same figure
+    picks = rng.integers(0, len(curves), size=(samples, len(curves)))
+    means = curves[picks].mean(axis=1)
+    tail = (1 - level) / 2 * 100
+    return curves.mean(axis=0), np.percentile(means, tail, axis=0), np.percentile(means, 100 - tail, axis=0)
+
+
+def load_summaries(dirs: Sequence[Path]) -> list[dict]:
+    out = []
+    for d in dirs:
+        path = Path(d) / "summary.json" if Path(d).is_dir() else Path(d)
+        with open(path) as fh:
+            out.append(json.load(fh))
+    return out
+
+
+def label_of(summary: dict) -> str:
+    cfg = summary["config"]
+    if summary["algo"].startswith("dpo") and "grid" in cfg and len(cfg["grid"]["bins"]) > 1:
+        return f"{summary['algo']} {'×'.join(map(str, cfg['grid']['bins']))}"
+    return summary["algo"]
+
+
+def plot_curves(ax, summaries: list[dict], key: str) -> None:
+    for s in summaries:
+        curves = np.asarray(s["curves"][key], float)
+        mean, lo, hi = bootstrap_band(curves)
+        x = np.arange(1, len(mean) + 1)
+        line, = ax.plot(x, mean, label=label_of(s), lw=1.2)
+        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.25, lw=0)
+    ax.set_xlabel("iteration")
+    ax.grid(alpha=0.3)
+
+
+def plot_learning_figure(dirs: Sequence[Path], out: Path, references: Optional[dict] = None,
+                         title: Optional[str] = None) -> Path:
+    """Return per iteration (left) and, when the task counts them, failures per batch (right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    summaries = load_summaries(dirs)
+    with_failures = any(np.asarray(s["curves"].get("failures", [[0]])).any() or s["task"] == "minigolf"
+                        for s in summaries)
+    fig, axes = plt.subplots(1, 2 if with_failures else 1, figsize=(11 if with_failures else 6.5, 4.2),
+                             squeeze=False)
+    ax = axes[0, 0]
+    plot_curves(ax, summaries, "return")
+    for name, (value, style) in (references or {}).items():
+        ax.axhline(value, ls=style, color="k" if style == "--" else "r", lw=1, label=name)
+    gamma = summaries[0]["config"].get("env", {}).get("gamma")
+    ax.set_ylabel(f"average return (γ = {gamma})" if gamma is not None else "average return")
+    ax.legend(fontsize=8)
+    if with_failures:
+        plot_curves(axes[0, 1], summaries, "failures")
+        axes[0, 1].set_ylabel(f"failures per batch of {summaries[0]['config']['batch']['episodes']}")
+    seeds = len(summaries[0]["seeds"])
+    fig.suptitle(title or f"{summaries[0]['task']}: mean over {seeds} seeds, 95 % bootstrapped confidence bands",
+                 fontsize=10)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out

@@ -1,0 +1,133 @@
+"""Run an experiment: seeds in parallel processes, one summary.json per run directory."""
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import queue
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from ..tasks.rollout import rollout
+from .agents import make_agent
+from .setups import task_setup
+
+
+def seed_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """Environment and algorithm randomness, independent; the environment stream is shared by algorithms."""
+    env_seq, algo_seq = np.random.SeedSequence(seed).spawn(2)
+    return np.random.default_rng(env_seq), np.random.default_rng(algo_seq)
+
+
+def run_seed(config: dict, seed: int, progress=None) -> dict:
+    setup = task_setup(config)
+    agent = make_agent(config, setup)
+    env_rng, algo_rng = seed_streams(seed)
+    curves = {"return": [], "failures": [], "update_seconds": [], "sample_seconds": [], "random_actions": []}
+    thetas = [agent.theta.tolist()]
+    for iteration in range(config["iterations"]):
+        start = time.perf_counter()
+        ro = rollout(setup.env, agent.behaviour(algo_rng), config["batch"]["episodes"], env_rng)
+        sampled = time.perf_counter()
+        agent.learn(ro)
+        learned = time.perf_counter()
+        curves["return"].append(float(ro.discounted_returns(setup.env.gamma).mean()))
+        curves["failures"].append(int(ro.failed.sum()))
+        curves["sample_seconds"].append(sampled - start)
+        curves["update_seconds"].append(learned - sampled)
+        curves["random_actions"].append(int(agent.random_actions(ro)))
+        thetas.append(agent.theta.tolist())
+        if progress is not None:
+            progress.put((seed, iteration, curves["return"][-1], curves["failures"][-1], learned - sampled))
+    return {"seed": seed, "curves": curves, "thetas": thetas}
+
+
+def summarise(config: dict, results: list[dict]) -> dict:
+    returns = np.array([r["curves"]["return"] for r in results])
+    failures = np.array([r["curves"]["failures"] for r in results])
+    tail = min(10, returns.shape[1])
+    return {
+        "task": config["task"], "algo": config["algo"], "seeds": [r["seed"] for r in results],
+        "iterations": config["iterations"], "config": config,
+        "curves": {"return": returns.tolist(), "failures": failures.tolist()},
+        "summary": {
+            "return_mean_over_iterations": float(returns.mean()),
+            "return_final": float(returns[:, -tail:].mean()),
+            "failures_total": int(failures.sum()),
+            "failures_per_batch_mean": float(failures.mean()),
+            "random_actions": int(sum(sum(r["curves"]["random_actions"]) for r in results)),
+        },
+        "theta_final": [r["thetas"][-1] for r in results],
+        "timing": {
+            "update_seconds_median": float(np.median([r["curves"]["update_seconds"] for r in results])),
+            "sample_seconds_median": float(np.median([r["curves"]["sample_seconds"] for r in results])),
+        },
+    }
+
+
+def write_json_atomic(path: Path, data) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "w") as fh:
+        json.dump(data, fh, indent=1)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _print_progress(msg, iterations: int, log_every: int) -> None:
+    seed, it, ret, fails, upd = msg
+    if (it + 1) % log_every == 0 or it + 1 == iterations:
+        print(f"seed {seed:>2} iter {it + 1:>4}/{iterations}  return {ret:9.3f}  failures {fails:4d}  "
+              f"update {upd * 1000:8.1f} ms", flush=True)
+
+
+def run_experiment(config: dict, seeds: list[int], out: Path, workers: Optional[int] = None,
+                   log_every: Optional[int] = None) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    iterations = config["iterations"]
+    log_every = log_every or (1 if iterations * len(seeds) <= 1000 else max(1, iterations // 50))
+    workers = max(1, min(len(seeds), workers or os.cpu_count() or 1))
+    print(f"{config['task']} / {config['algo']}: seeds {seeds[0]}..{seeds[-1]}, {iterations} iterations, "
+          f"{workers} worker process(es) -> {out}", flush=True)
+    if workers == 1:
+        progress = _DirectPrinter(iterations, log_every)
+        results = [run_seed(config, s, progress) for s in seeds]
+    else:
+        results = _run_parallel(config, seeds, workers, iterations, log_every)
+    for r in results:
+        write_json_atomic(out / f"thetas_seed{r['seed']}.json", r["thetas"])
+    summary = summarise(config, results)
+    write_json_atomic(out / "summary.json", summary)
+    s = summary["summary"]
+    print(f"done: mean return over iterations {s['return_mean_over_iterations']:.3f}, final {s['return_final']:.3f},"
+          f" failures {s['failures_total']}, random actions {s['random_actions']} -> {out / 'summary.json'}",
+          flush=True)
+    return summary
+
+
+class _DirectPrinter:
+    def __init__(self, iterations, log_every):
+        self.args = (iterations, log_every)
+
+    def put(self, msg):
+        _print_progress(msg, *self.args)
+
+
+def _run_parallel(config, seeds, workers, iterations, log_every):
+    ctx = mp.get_context("spawn")
+    with ctx.Manager() as manager, ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        progress = manager.Queue()
+        futures = [pool.submit(run_seed, config, s, progress) for s in seeds]
+        while not all(f.done() for f in futures):
+            try:
+                _print_progress(progress.get(timeout=0.2), iterations, log_every)
+            except queue.Empty:
+                pass
+        while not progress.empty():
+            _print_progress(progress.get(), iterations, log_every)
+        results = [f.result() for f in futures]
+    return sorted(results, key=lambda r: r["seed"])
