@@ -120,7 +120,8 @@ def terminating_exact_gradient(w, log_std):
 
 def test_gpomdp_unbiased_with_termination():
     # Fails if the baseline is subtracted only on alive steps: that removes most
-    # of the "terminating forfeits BONUS" signal (bias ≈ 1.6 in dJ/dw here).
+    # of the "terminating forfeits BONUS" signal, so dJ/dw comes out ≈ +1.11
+    # instead of the exact −0.89.
     rng = np.random.default_rng(2)
     w, log_std = 0.5, -0.5
     policy = GaussianPolicy([[w]], log_std, lambda s: np.ones(s.shape[:-1] + (1,)))
