@@ -56,7 +56,11 @@ class LinearPolicy(_LinearInParameters):
         self.theta_shape = (self.action_dim, self.state_dim)
 
     def features(self, states: np.ndarray) -> np.ndarray:
-        return np.asarray(states, float).reshape(-1, self.state_dim)
+        """(..., N) -> (..., N): the state itself."""
+        states = np.asarray(states, float)
+        if states.shape[-1] != self.state_dim:
+            raise ValueError(f"states must have {self.state_dim} values in the last axis, got {states.shape}")
+        return states
 
     def weights(self, theta: np.ndarray) -> np.ndarray:
         return np.asarray(theta, float).T
@@ -77,7 +81,10 @@ class RBFPolicy(_LinearInParameters):
         self.theta_shape = (len(self.centres),)
 
     def features(self, states: np.ndarray) -> np.ndarray:
-        s = np.asarray(states, float).reshape(-1, 1)
+        """(..., 1) -> (..., m) Gaussian bumps."""
+        s = np.asarray(states, float)
+        if s.shape[-1] != 1:
+            raise ValueError(f"RBFPolicy takes scalar states, shape (..., 1); got {s.shape}")
         return np.exp(-((s - self.centres) ** 2) / (2.0 * self.widths**2))
 
     def weights(self, theta: np.ndarray) -> np.ndarray:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..baselines import GPOMDP, GaussianPolicy
 from ..tasks.rollout import Rollout
 from .setups import TaskSetup, make_dpo
 
@@ -35,7 +36,31 @@ class DPOAgent:
         return 0
 
 
-AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent}
+class ReinforceAgent:
+    """GPOMDP with a Gaussian policy whose mean is the deterministic policy's output: every action is random."""
+
+    def __init__(self, config: dict, setup: TaskSetup) -> None:
+        self.setup = setup
+        r = config["reinforce"]
+        self.gaussian = GaussianPolicy(setup.policy.weights(setup.theta0), r["log_std"], setup.policy.features)
+        self.gpomdp = GPOMDP(self.gaussian, r["alpha"], setup.env.gamma)
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.setup.policy.theta_from_weights(self.gaussian.W)
+
+    def behaviour(self, rng: np.random.Generator):
+        return lambda states, t: self.gaussian.sample(states, rng)
+
+    def learn(self, rollout: Rollout) -> None:
+        self.gpomdp.update(rollout.states, rollout.raw_actions, rollout.rewards, rollout.alive)
+
+    @staticmethod
+    def random_actions(rollout: Rollout) -> int:
+        return int(rollout.alive.sum())
+
+
+AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent, "reinforce": ReinforceAgent, "reinforce-star": ReinforceAgent}
 
 
 def make_agent(config: dict, setup: TaskSetup):
