@@ -50,34 +50,34 @@ class ProjectionResult:
 def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, alpha: float, lam: float,
             steps: int) -> ProjectionResult:
     """Adam on RMSE + λ‖ΔW‖ from ΔW = 0; returns the lowest-loss iterate (deterministic)."""
-    n = len(features)
-    gram = features.T @ features / n
+    n, (m, d) = len(features), weights.shape
+    # Column-stacked ΔW: the loss is a quadratic form in kron(I_D, ΦᵀΦ/n) under a square root.
+    hessian = np.kron(np.eye(d), features.T @ features / n)
     residual = targets - features @ weights
-    cross = features.T @ residual / n
+    cross = (features.T @ residual / n).T.reshape(-1)
     base = float(np.sum(residual**2) / n)
-
-    def rmse(delta: np.ndarray) -> float:
-        mse = np.sum(delta * (gram @ delta)) - 2.0 * np.sum(delta * cross) + base
-        return float(np.sqrt(max(mse, 0.0)))
-
-    delta = np.zeros_like(weights)
-    first_moment = np.zeros_like(weights)
-    second_moment = np.zeros_like(weights)
     beta1, beta2, eps = 0.9, 0.999, 1e-8
-    best_delta, best_loss = delta, rmse(delta)
+    x = np.zeros(m * d)
+    first_moment, second_moment = np.zeros_like(x), np.zeros_like(x)
+    rmse0 = np.sqrt(base)
+    best_x, best_loss, best_rmse = x, rmse0, rmse0
     for t in range(1, steps + 1):
-        err = rmse(delta)
-        grad = (gram @ delta - cross) / max(err, 1e-12)
-        norm = float(np.sqrt(np.sum(delta**2)))
-        if norm > 0:
-            grad = grad + lam * delta / norm
-        first_moment = beta1 * first_moment + (1 - beta1) * grad
-        second_moment = beta2 * second_moment + (1 - beta2) * grad**2
-        step = alpha * (first_moment / (1 - beta1**t)) / (np.sqrt(second_moment / (1 - beta2**t)) + eps)
-        delta = delta - step
-        loss = rmse(delta) + lam * float(np.sqrt(np.sum(delta**2)))
+        hx = hessian @ x
+        rmse = np.sqrt(max(x @ hx - 2.0 * (cross @ x) + base, 0.0))
+        norm = np.sqrt(x @ x)
+        loss = rmse + lam * norm
         if loss < best_loss:
-            best_delta, best_loss = delta, loss
-    return ProjectionResult(weights=weights + best_delta, rmse_before=rmse(np.zeros_like(weights)),
-                            rmse_after=rmse(best_delta), loss_after=best_loss,
-                            step_norm=float(np.sqrt(np.sum(best_delta**2))))
+            best_x, best_loss, best_rmse = x, loss, rmse
+        grad = (hx - cross) / max(rmse, 1e-12)
+        if norm > 0:
+            grad += (lam / norm) * x
+        first_moment = beta1 * first_moment + (1 - beta1) * grad
+        second_moment = beta2 * second_moment + (1 - beta2) * grad * grad
+        x = x - (alpha / (1 - beta1**t)) * first_moment / (np.sqrt(second_moment / (1 - beta2**t)) + eps)
+    hx = hessian @ x
+    rmse = np.sqrt(max(x @ hx - 2.0 * (cross @ x) + base, 0.0))
+    if rmse + lam * np.sqrt(x @ x) < best_loss:
+        best_x, best_loss, best_rmse = x, rmse + lam * np.sqrt(x @ x), rmse
+    delta = best_x.reshape(d, m).T
+    return ProjectionResult(weights=weights + delta, rmse_before=float(rmse0), rmse_after=float(best_rmse),
+                            loss_after=float(best_loss), step_norm=float(np.sqrt(best_x @ best_x)))

@@ -1,0 +1,64 @@
+"""Median DPO.update time per phase on recorded batches, against a same-size numpy yardstick."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..experiments.agents import DPOAgent
+from ..experiments.config import resolve_config
+from ..experiments.runner import seed_streams
+from ..experiments.setups import make_dpo, task_setup
+from ..tasks.rollout import rollout
+
+
+def recorded_batches(task: str, warmup_updates: int, seed: int = 0):
+    """The batch of the initial policy and the batch after ``warmup_updates`` DPO updates."""
+    config = resolve_config(task, "dpo")
+    setup = task_setup(config)
+    agent = DPOAgent(config, setup)
+    env_rng, algo_rng = seed_streams(seed)
+    batches = {}
+    for it in range(warmup_updates + 1):
+        ro = rollout(setup.env, agent.behaviour(algo_rng), config["batch"]["episodes"], env_rng)
+        if it in (0, warmup_updates):
+            batches[f"iteration {it}"] = (ro.to_batch(), agent.theta.copy())
+        agent.learn(ro)
+    return config, setup, batches
+
+
+def time_update(config, setup, batch, theta, repeats: int) -> dict:
+    phases, reports = [], None
+    for _ in range(repeats):
+        dpo = make_dpo(config, setup)
+        dpo.theta = theta.copy()
+        _, reports = dpo.update(batch)
+        phases.append(reports.seconds)
+    median = {k: float(np.median([p[k] for p in phases])) for k in phases[0]}
+    yardstick = _argsort_seconds(reports.n_fictitious, repeats)
+    return {"samples": len(batch), "cells": reports.n_cells, "fictitious": reports.n_fictitious,
+            "median_ms": {k: v * 1000 for k, v in median.items()}, "argsort_same_size_ms": yardstick * 1000,
+            "ratio_to_argsort": median["total"] / yardstick}
+
+
+def _argsort_seconds(n: int, repeats: int) -> float:
+    values = np.sin(np.arange(max(n, 1), dtype=np.float64))  # deterministic, unsorted
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        np.argsort(values)
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def run(task: str, repeats: int = 7, warmup_updates: int = 20) -> dict:
+    config, setup, batches = recorded_batches(task, warmup_updates)
+    results = {}
+    for name, (batch, theta) in batches.items():
+        r = time_update(config, setup, batch, theta, repeats)
+        results[name] = r
+        phases = "  ".join(f"{k} {v:7.2f}" for k, v in r["median_ms"].items())
+        print(f"{task} {name}: {r['samples']} samples, {r['cells']} cells, {r['fictitious']} fictitious samples | "
+              f"median ms: {phases} | numpy argsort of the same size {r['argsort_same_size_ms']:.2f} ms "
+              f"(update / argsort = {r['ratio_to_argsort']:.1f})", flush=True)
+    return results
