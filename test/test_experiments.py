@@ -1,0 +1,75 @@
+"""The offline runner: config overrides, summary schema, determinism, the CLI."""
+import json
+
+import numpy as np
+import pytest
+
+from dpo_ros.experiments.cli import main
+from dpo_ros.experiments.config import ConfigError, resolve_config
+from dpo_ros.experiments.references import minigolf_optimal_return
+from dpo_ros.experiments.runner import run_experiment
+from dpo_ros.tasks.minigolf import Minigolf
+
+
+def small_config(algo, **sets):
+    config = resolve_config("minigolf", algo, [f"{k}={v}" for k, v in sets.items()])
+    config["iterations"] = 4
+    return config
+
+
+def test_presets_and_overrides_resolve():
+    config = resolve_config("minigolf", "dpo-interval", ["env.friction_high=0.16", "dpo.lam=0.001"])
+    assert config["dpo"]["model"] == "interval" and config["dpo"]["lipschitz"] == 0.3
+    assert config["env"]["friction_high"] == 0.16 and config["dpo"]["lam"] == 0.001
+    star = resolve_config("minigolf", "reinforce-star")
+    assert star["reinforce"] == {"alpha": 0.005, "log_std": -3.0}
+
+
+@pytest.mark.parametrize("key", ["dpo.bogus", "nosuch.key", "env.gamma.deeper"])
+def test_unknown_key_is_an_error_naming_it(key):
+    with pytest.raises(ConfigError, match="unknown config key"):
+        resolve_config("minigolf", "dpo", [f"{key}=1"])
+
+
+def test_unknown_algorithm_and_task_are_errors():
+    with pytest.raises(ConfigError, match="unknown algorithm"):
+        resolve_config("minigolf", "ppo")
+    with pytest.raises(ValueError, match="unknown task"):
+        resolve_config("pong", "dpo")
+
+
+def test_cli_reports_unknown_key(tmp_path, capsys):
+    assert main(["run", "minigolf", "--algo", "dpo", "--out", str(tmp_path), "--set", "dpo.nope=2"]) == 2
+    assert "dpo.nope" in capsys.readouterr().err
+
+
+def test_same_seed_gives_identical_summaries(tmp_path):
+    config = small_config("dpo", **{"batch.episodes": 60})
+    a = run_experiment(config, [0, 1], tmp_path / "a", workers=1)
+    b = run_experiment(config, [0, 1], tmp_path / "b", workers=2)
+    assert a["curves"] == b["curves"] and a["theta_final"] == b["theta_final"]
+    written = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert set(written) >= {"task", "algo", "seeds", "iterations", "config", "curves", "summary", "theta_final",
+                            "timing"}
+    assert written["summary"]["random_actions"] == 0
+    thetas = json.loads((tmp_path / "a" / "thetas_seed0.json").read_text())
+    assert len(thetas) == config["iterations"] + 1
+
+
+def test_reinforce_counts_every_action_as_random(tmp_path):
+    config = small_config("reinforce", **{"batch.episodes": 30})
+    summary = run_experiment(config, [0], tmp_path, workers=1)
+    assert summary["summary"]["random_actions"] > 0
+    # every executed step was sampled: at least one step per episode per iteration
+    assert summary["summary"]["random_actions"] >= 30 * config["iterations"]
+
+
+def test_minigolf_optimum_matches_closed_form():
+    """From s, one putt sinks iff the longest putt reaches the hole: 2·s·d(s) ≤ a_max²; else two putts (−1)."""
+    env = Minigolf()
+    # 2 s d(s) = 25 with d(s) = 5/7·9.81·(0.131 + 0.00295 s) is a quadratic in s
+    k = 5 / 7 * 9.81
+    a, b, c = 2 * k * 0.00295, 2 * k * 0.131, -25.0
+    s1 = (-b + np.sqrt(b * b - 4 * a * c)) / (2 * a)
+    expected = -(20 - s1) / 20
+    assert minigolf_optimal_return(env) == pytest.approx(expected, abs=2e-3)

@@ -1,0 +1,31 @@
+"""The README's two commands are what CI runs, and the package metadata parses as ROS expects."""
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_ci_runs_the_readme_test_command():
+    readme = (ROOT / "README.md").read_text()
+    commands = re.findall(r"^\s*(make \w+)\s*$", readme, flags=re.M)
+    assert commands[:2] == ["make demo", "make test"], commands
+    ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()
+          if line.strip() and not line.lstrip().startswith("#")]
+    assert "make test" in ci
+
+
+def test_package_xml_is_format_3_ament_python_with_a_real_maintainer():
+    root = ET.parse(ROOT / "package.xml").getroot()
+    assert root.get("format") == "3"
+    assert root.findtext("name") == "dpo_ros"
+    assert root.find("export/build_type").text == "ament_python"
+    email = root.find("maintainer").get("email")
+    assert re.fullmatch(r"[^@\s]+@[^@\s]+\.[a-z]{2,}", email)
+
+
+def test_setup_cfg_installs_scripts_where_ros2_run_looks():
+    cfg = (ROOT / "setup.cfg").read_text()
+    assert "script_dir=$base/lib/dpo_ros" in cfg
+    assert "install_scripts=$base/lib/dpo_ros" in cfg
+    assert (ROOT / "resource" / "dpo_ros").exists()
