@@ -20,7 +20,8 @@ def recorded_batches(task: str, warmup_updates: int, seed: int = 0):
     env_rng, algo_rng = seed_streams(seed)
     batches = {}
     for it in range(warmup_updates + 1):
-        ro = rollout(setup.env, agent.behaviour(algo_rng), config["batch"]["episodes"], env_rng)
+        episodes = config["batch"]["episodes"]
+        ro = rollout(setup.env, agent.behaviour(algo_rng, episodes), episodes, env_rng)
         if it in (0, warmup_updates):
             batches[f"iteration {it}"] = (ro.to_batch(), agent.theta.copy())
         agent.learn(ro)

@@ -1,13 +1,13 @@
 """Learners behind one interface, so the runner treats DPO and its randomised baselines alike.
 
-An agent gives the behaviour for one batch (``behaviour(rng)``), learns from
+An agent gives the behaviour for one batch of episodes (``behaviour(rng, n_episodes)``), learns from
 the batch's rollout, and counts how many executed actions were drawn at random.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..baselines import GPOMDP, GaussianPolicy
+from ..baselines import GPOMDP, PGPE, GaussianPolicy
 from ..tasks.rollout import Rollout
 from .setups import TaskSetup, make_dpo
 
@@ -24,9 +24,9 @@ class DPOAgent:
     def theta(self) -> np.ndarray:
         return self.dpo.theta
 
-    def behaviour(self, rng: np.random.Generator):
+    def behaviour(self, rng: np.random.Generator, n_episodes: int):
         policy, theta = self.setup.policy, self.dpo.theta.copy()
-        return lambda states, t: policy.act(theta, states)
+        return lambda states, episodes: policy.act(theta, states)
 
     def learn(self, rollout: Rollout) -> None:
         _, self.last_report = self.dpo.update(rollout.to_batch())
@@ -49,8 +49,8 @@ class ReinforceAgent:
     def theta(self) -> np.ndarray:
         return self.setup.policy.theta_from_weights(self.gaussian.W)
 
-    def behaviour(self, rng: np.random.Generator):
-        return lambda states, t: self.gaussian.sample(states, rng)
+    def behaviour(self, rng: np.random.Generator, n_episodes: int):
+        return lambda states, episodes: self.gaussian.sample(states, rng)
 
     def learn(self, rollout: Rollout) -> None:
         self.gpomdp.update(rollout.states, rollout.raw_actions, rollout.rewards, rollout.alive)
@@ -60,7 +60,40 @@ class ReinforceAgent:
         return int(rollout.alive.sum())
 
 
-AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent, "reinforce": ReinforceAgent, "reinforce-star": ReinforceAgent}
+class PGPEAgent:
+    """One θ drawn from N(ρ, diag σ²) per episode, then followed deterministically; every draw is random."""
+
+    def __init__(self, config: dict, setup: TaskSetup) -> None:
+        self.setup = setup
+        p = config["pgpe"]
+        self.pgpe = PGPE(setup.theta0.reshape(-1), p["sigma0"], p["alpha"], rule=p.get("rule", "natural"))
+        self.thetas = None
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.pgpe.rho.reshape(self.setup.theta0.shape).copy()
+
+    def behaviour(self, rng: np.random.Generator, n_episodes: int):
+        policy, shape = self.setup.policy, self.setup.theta0.shape
+        self.thetas = self.pgpe.sample(n_episodes, rng)
+
+        def act(states, episodes):
+            weights = np.stack([policy.weights(t.reshape(shape)) for t in self.thetas[episodes]])
+            return np.clip(np.einsum("em,emd->ed", policy.features(states), weights), policy.action_low,
+                           policy.action_high)
+
+        return act
+
+    def learn(self, rollout: Rollout) -> None:
+        self.pgpe.update(self.thetas, rollout.discounted_returns(self.setup.env.gamma))
+
+    def random_actions(self, rollout: Rollout) -> int:
+        """Every action of a perturbed-parameter episode was chosen at random (through θ)."""
+        return int(rollout.alive.sum())
+
+
+AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent, "reinforce": ReinforceAgent, "reinforce-star": ReinforceAgent,
+          "pgpe": PGPEAgent}
 
 
 def make_agent(config: dict, setup: TaskSetup):

@@ -31,7 +31,8 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
     thetas = [agent.theta.tolist()]
     for iteration in range(config["iterations"]):
         start = time.perf_counter()
-        ro = rollout(setup.env, agent.behaviour(algo_rng), config["batch"]["episodes"], env_rng)
+        episodes = config["batch"]["episodes"]
+        ro = rollout(setup.env, agent.behaviour(algo_rng, episodes), episodes, env_rng)
         sampled = time.perf_counter()
         agent.learn(ro)
         learned = time.perf_counter()

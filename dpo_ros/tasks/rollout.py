@@ -33,9 +33,10 @@ class Rollout:
                      episode=e.astype(np.int64), timestep=t.astype(np.int64))
 
 
-def rollout(env, behaviour: Callable[[np.ndarray, int], np.ndarray], n_episodes: int,
+def rollout(env, behaviour: Callable[[np.ndarray, np.ndarray], np.ndarray], n_episodes: int,
             rng: np.random.Generator) -> Rollout:
-    """Run n_episodes in lockstep; ``behaviour(states (E, N), t) -> actions (E, D)``.
+    """Run n_episodes in lockstep; ``behaviour(states (E', N), episodes (E',)) -> actions (E', D)``
+    for the E' episodes still running (per-episode behaviours such as PGPE's use the ids).
 
     Finished episodes are not stepped again; their padded entries hold the
     last state and zero reward, masked by ``alive``.
@@ -57,7 +58,7 @@ def rollout(env, behaviour: Callable[[np.ndarray, int], np.ndarray], n_episodes:
         if len(idx) == 0:
             break
         s = state[idx]
-        a = behaviour(s, t) if len(idx) == n_episodes else behaviour_subset(behaviour, s, t, idx)
+        a = behaviour(s, idx)
         nxt, r, term, a_exec = env.step(s, a)
         out["states"][idx, t], out["next_states"][idx, t] = s, nxt
         raw[idx, t], executed[idx, t], rewards[idx, t], terminal[idx, t], alive[idx, t] = a, a_exec, r, term, True
@@ -66,10 +67,3 @@ def rollout(env, behaviour: Callable[[np.ndarray, int], np.ndarray], n_episodes:
         running[idx] = ~term
     return Rollout(states=out["states"], raw_actions=raw, actions=executed, rewards=rewards,
                    next_states=out["next_states"], terminal=terminal, alive=alive, failed=failed)
-
-
-def behaviour_subset(behaviour, states, t, idx):
-    """Behaviours that depend on the episode (PGPE's per-episode θ) receive the episode ids."""
-    if getattr(behaviour, "per_episode", False):
-        return behaviour(states, t, idx)
-    return behaviour(states, t)
