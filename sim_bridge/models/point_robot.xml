@@ -1,0 +1,66 @@
+<!--
+  Point robot on a plane, written for dpo_ros from the published Safety Gym
+  "Point" values (geometry, density, joint damping, gear, control and force
+  ranges, 2 ms step). Choices that are ours, with the numbers behind them, are
+  documented in sim_bridge/world.py:
+
+  * integrator implicitfast: Euler and RK4 make the turn velocity actuator
+    chatter at 2 ms; implicitfast costs the same as Euler here.
+  * turn actuator: a velocity servo (the thesis' "speed-based actuator";
+    published Safety Gym drives the yaw with a torque motor instead), kv 1.
+  * contact disabled: the robot has no z degree of freedom, so its floor
+    contact creates no constraint rows; trajectories with and without contact
+    are bit-identical and contact detection doubles the step cost. Planar
+    resistance is the joint damping, as in Safety Gym. Gravity is kept only so
+    the accelerometer reads +9.81 on z like a real IMU.
+-->
+<mujoco model="point_robot">
+  <option timestep="0.002" integrator="implicitfast" gravity="0 0 -9.81" magnetic="0 -0.5 0">
+    <flag contact="disable"/>
+  </option>
+
+  <default>
+    <geom density="1" rgba="0.74 0.04 0.18 1"/>
+    <motor ctrllimited="true" ctrlrange="-1 1" forcelimited="true" forcerange="-0.05 0.05"/>
+    <velocity ctrllimited="true" ctrlrange="-1 1" forcelimited="true" forcerange="-0.05 0.05"/>
+  </default>
+
+  <worldbody>
+    <light name="top" pos="0 0 3" dir="0 0 -1"/>
+    <geom name="floor" type="plane" size="5 5 0.1" rgba="0.8 0.8 0.8 1"/>
+
+    <!-- The goal is a mocap body so the compass can be a MuJoCo sensor and a
+         viewer shows where it is. World sets its radius from WorldConfig. -->
+    <body name="goal" mocap="true">
+      <geom name="goal" type="cylinder" size="0.3 0.001" contype="0" conaffinity="0" rgba="0.2 0.8 0.2 0.4"/>
+      <site name="goal" size="0.02"/>
+    </body>
+
+    <!-- No z joint: the sphere (radius 0.1) rests exactly on the floor. The
+         slides come before the hinge, so qpos = (world x, world y, yaw). -->
+    <body name="robot" pos="0 0 0.1">
+      <joint name="x" type="slide" axis="1 0 0" damping="0.01"/>
+      <joint name="y" type="slide" axis="0 1 0" damping="0.01"/>
+      <joint name="z" type="hinge" axis="0 0 1" damping="0.005"/>
+      <geom name="robot" type="sphere" size="0.1"/>
+      <geom name="pointarrow" type="box" pos="0.1 0 0" size="0.05 0.05 0.05"/>
+      <site name="robot" size="0.032"/>
+    </body>
+  </worldbody>
+
+  <sensor>
+    <accelerometer name="accelerometer" site="robot"/>
+    <velocimeter name="velocimeter" site="robot"/>
+    <gyro name="gyro" site="robot"/>
+    <magnetometer name="magnetometer" site="robot"/>
+    <!-- Goal position in the robot frame; World normalises its (x, y). -->
+    <framepos name="goal_in_robot" objtype="site" objname="goal" reftype="site" refname="robot"/>
+  </sensor>
+
+  <actuator>
+    <motor name="forward" site="robot" gear="0.3 0 0 0 0 0"/>
+    <!-- kv 1 (MuJoCo's default, so what Safety Gym's velocity default means):
+         the loop settles in ~0.3 ms, well inside one 20 ms control step. -->
+    <velocity name="turn" joint="z" gear="0.3" kv="1"/>
+  </actuator>
+</mujoco>
