@@ -1,0 +1,222 @@
+"""Projection (§4.3.4): nearest-optimal targets, the regularised regression, and the policies."""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dpo_ros.core import LinearPolicy, RBFPolicy
+from dpo_ros.core.projection import nearest_optimal_targets, project
+
+
+# ---------------------------------------------------------------------------------------------
+# nearest_optimal_targets
+# ---------------------------------------------------------------------------------------------
+def test_targets_hand_example_1d_with_distance_tie():
+    # cell 0: samples 0..4, optimal: sample 1 (a = 2.0) and sample 3 (a = 1.0)
+    #   s0 a=0.0 -> |0-2|=2, |0-1|=1         -> 1.0 (sample 3)
+    #   s1 a=2.0 (optimal itself)            -> 2.0
+    #   s2 a=1.5 -> 0.5 and 0.5: a tie        -> lowest sample index = sample 1 -> 2.0
+    #   s3 a=1.0 (optimal itself)            -> 1.0
+    #   s4 a=9.0 -> 7, 8                      -> 2.0
+    # cell 1: samples 5, 6; optimal: sample 6 only -> both 7.0
+    actions = np.array([[0.0], [2.0], [1.5], [1.0], [9.0], [5.0], [7.0]])
+    cells = np.array([0, 0, 0, 0, 0, 1, 1])
+    optimal = np.array([False, True, False, True, False, False, True])
+    targets = nearest_optimal_targets(actions, cells, optimal)
+    np.testing.assert_array_equal(targets[:, 0], [1.0, 2.0, 2.0, 1.0, 2.0, 7.0, 7.0])
+
+
+def test_targets_tie_breaks_by_sample_index_not_by_action_order():
+    # same tie, optimal samples in the other order: sample 1 has a = 1.0, sample 3 has a = 2.0 -> 1.0
+    actions = np.array([[0.0], [1.0], [1.5], [2.0]])
+    targets = nearest_optimal_targets(actions, np.zeros(4, np.int64), np.array([False, True, False, True]))
+    np.testing.assert_array_equal(targets[:, 0], [1.0, 1.0, 1.0, 2.0])
+
+
+def test_targets_use_euclidean_distance_in_action_space():
+    # sample 0 at (0,0); optimal A = (1.9, 0) and B = (1.2, 1.2):
+    #   Euclidean² A = 3.61, B = 2.88 -> B     (L1 would pick A: 1.9 < 2.4)
+    # sample 3 in another cell whose only optimal action is its own.
+    actions = np.array([[0.0, 0.0], [1.9, 0.0], [1.2, 1.2], [5.0, 5.0]])
+    targets = nearest_optimal_targets(actions, np.array([0, 0, 0, 1]), np.array([False, True, True, True]))
+    np.testing.assert_array_equal(targets, [[1.2, 1.2], [1.9, 0.0], [1.2, 1.2], [5.0, 5.0]])
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 30), d=st.integers(1, 2), k=st.integers(1, 4))
+def test_targets_match_brute_force_and_are_chunk_invariant(seed, n, d, k):
+    rng = np.random.default_rng(seed)
+    actions = np.round(rng.uniform(-1, 1, size=(n, d)), 1)  # coarse values: many ties
+    cells = rng.integers(0, k, n)
+    optimal = rng.random(n) < 0.4
+    for c in np.unique(cells):  # every cell has at least one optimal action
+        optimal[np.flatnonzero(cells == c)[0]] |= not optimal[cells == c].any()
+    expected = np.empty_like(actions)
+    for i in range(n):
+        cand = [j for j in range(n) if cells[j] == cells[i] and optimal[j]]
+        dist = [np.sum((actions[j] - actions[i]) ** 2) for j in cand]
+        expected[i] = actions[cand[int(np.argmin(dist))]]  # argmin: first (lowest index) minimiser
+    for chunk in (1, 7, 1 << 21):
+        np.testing.assert_array_equal(nearest_optimal_targets(actions, cells, optimal, chunk_pairs=chunk), expected)
+    # optimal samples are their own targets
+    np.testing.assert_array_equal(expected[optimal], actions[optimal])
+
+
+# ---------------------------------------------------------------------------------------------
+# project
+# ---------------------------------------------------------------------------------------------
+def _rmse(features, weights, targets):
+    return float(np.sqrt(np.mean(np.sum((features @ weights - targets) ** 2, axis=1))))
+
+
+def test_lambda_zero_recovers_exactly_representable_target():
+    rng = np.random.default_rng(0)
+    phi = rng.normal(size=(50, 3))
+    w_true = rng.normal(size=(3, 2))
+    w0 = np.zeros((3, 2))
+    res = project(phi, phi @ w_true, w0, alpha=0.003, lam=0.0, steps=3000)
+    np.testing.assert_allclose(res.weights, w_true, atol=2e-4)
+    assert res.rmse_before == pytest.approx(_rmse(phi, w0, phi @ w_true), rel=1e-12)
+    assert res.rmse_after == pytest.approx(_rmse(phi, res.weights, phi @ w_true), abs=1e-9)
+    assert res.rmse_after < 1e-3
+    assert res.step_norm == pytest.approx(np.linalg.norm(w_true - w0), rel=1e-3)
+
+
+def test_lambda_zero_recovers_least_squares_fit():
+    rng = np.random.default_rng(1)
+    phi = rng.normal(size=(80, 4))
+    targets = phi @ rng.normal(size=(4, 1)) + rng.normal(size=(80, 1))
+    w0 = rng.normal(size=(4, 1))
+    ls = np.linalg.lstsq(phi, targets, rcond=None)[0]
+    res = project(phi, targets, w0, alpha=0.01, lam=0.0, steps=3000)
+    np.testing.assert_allclose(res.weights, ls, atol=1e-5)
+    assert res.rmse_after == pytest.approx(_rmse(phi, ls, targets), rel=1e-8)
+
+
+def test_large_lambda_keeps_theta():
+    # RMSE(Δ) + λ‖Δ‖ is convex; for λ > ‖∇RMSE(0)‖ every Δ != 0 is worse than Δ = 0, so the best
+    # iterate is exactly the old θ.
+    rng = np.random.default_rng(2)
+    phi = rng.normal(size=(40, 3))
+    targets = rng.normal(size=(40, 2))
+    w0 = rng.normal(size=(3, 2))
+    residual = targets - phi @ w0
+    grad0 = -(phi.T @ residual / len(phi)) / _rmse(phi, w0, targets)
+    res = project(phi, targets, w0, alpha=0.01, lam=2 * np.linalg.norm(grad0), steps=500)
+    assert res.step_norm == 0.0
+    np.testing.assert_array_equal(res.weights, w0)
+    assert res.rmse_after == res.rmse_before == pytest.approx(_rmse(phi, w0, targets))
+
+
+def test_moderate_lambda_pulls_toward_theta():
+    rng = np.random.default_rng(3)
+    phi = rng.normal(size=(40, 2))
+    targets = phi @ np.array([[3.0], [-2.0]])
+    w0 = np.zeros((2, 1))
+    free = project(phi, targets, w0, alpha=0.01, lam=0.0, steps=2000)
+    pulled = project(phi, targets, w0, alpha=0.01, lam=0.5, steps=2000)
+    assert pulled.step_norm < free.step_norm
+    assert pulled.loss_after == pytest.approx(pulled.rmse_after + 0.5 * pulled.step_norm, rel=1e-9)
+    assert pulled.loss_after <= pulled.rmse_before  # never worse than staying put
+
+
+def test_project_is_deterministic():
+    rng = np.random.default_rng(4)
+    phi, targets, w0 = rng.normal(size=(30, 3)), rng.normal(size=(30, 1)), rng.normal(size=(3, 1))
+    a = project(phi, targets, w0, 0.01, 0.01, 300)
+    b = project(phi.copy(), targets.copy(), w0.copy(), 0.01, 0.01, 300)
+    np.testing.assert_array_equal(a.weights, b.weights)
+    for name in ("rmse_before", "rmse_after", "loss_after", "step_norm"):
+        assert getattr(a, name) == getattr(b, name)
+
+
+# ---------------------------------------------------------------------------------------------
+# policies
+# ---------------------------------------------------------------------------------------------
+def test_linear_policy_values_by_hand_and_clipping():
+    pol = LinearPolicy(2, [-1.0, -1.0], [1.0, 1.0])
+    theta = np.array([[0.5, -0.25], [0.1, 0.2]])
+    assert pol.theta_shape == (2, 2)
+    s = np.array([[1.0, 2.0], [-2.0, 0.0], [4.0, 4.0]])
+    # raw: (0.5 - 0.5, 0.1 + 0.4) = (0, 0.5);  (-1, -0.2);  (2 - 1, 0.4 + 0.8) = (1, 1.2)
+    np.testing.assert_allclose(pol.raw_action(theta, s), [[0, 0.5], [-1, -0.2], [1, 1.2]], atol=1e-15)
+    np.testing.assert_allclose(pol.act(theta, s), [[0, 0.5], [-1, -0.2], [1, 1.0]], atol=1e-15)
+    np.testing.assert_array_equal(pol.act(10 * theta, s)[2], [1.0, 1.0])
+    np.testing.assert_array_equal(pol.act(-10 * theta, s)[2], [-1.0, -1.0])
+    np.testing.assert_array_equal(pol.theta_from_weights(pol.weights(theta)), theta)
+
+
+def test_rbf_policy_values_by_hand_and_clipping():
+    pol = RBFPolicy([4, 8, 12, 16], [4, 4, 4, 4], 1e-5, 5.0)
+    # s = 8: φ = (e^{-16/32}, 1, e^{-16/32}, e^{-64/32}) = (e^-.5, 1, e^-.5, e^-2)
+    phi = pol.features(np.array([[8.0]]))
+    np.testing.assert_allclose(phi, [[np.exp(-0.5), 1.0, np.exp(-0.5), np.exp(-2.0)]], rtol=1e-15)
+    # θ = 1: a = 1 + 2e^-.5 + e^-2 = 2.34839...
+    a = pol.act(np.ones(4), np.array([[8.0]]))
+    assert a.shape == (1, 1)
+    assert a[0, 0] == pytest.approx(1 + 2 * np.exp(-0.5) + np.exp(-2.0), rel=1e-15)
+    assert a[0, 0] == pytest.approx(2.348396, abs=1e-6)
+    # θ = (0, 0, 0, 2) at s = 16: a = 2
+    assert pol.act(np.array([0, 0, 0, 2.0]), np.array([16.0]))[0, 0] == pytest.approx(2.0)
+    assert pol.act(10 * np.ones(4), np.array([8.0]))[0, 0] == 5.0
+    assert pol.act(-np.ones(4), np.array([8.0]))[0, 0] == 1e-5
+    np.testing.assert_array_equal(pol.theta_from_weights(pol.weights(np.arange(4.0))), np.arange(4.0))
+
+
+def test_rbf_widths_are_per_feature():
+    pol = RBFPolicy([0.0, 0.0], [1.0, 2.0], -10, 10)
+    # s = 2: exp(-4/2) and exp(-4/8)
+    np.testing.assert_allclose(pol.features(np.array([2.0])), [[np.exp(-2.0), np.exp(-0.5)]])
+
+
+@pytest.mark.parametrize("theta", [np.ones((2, 3)), np.ones(4), np.array([[np.nan, 0], [0, 0]]),
+                                   np.array([[np.inf, 0], [0, 0]])])
+def test_linear_check_theta_errors(theta):
+    with pytest.raises(ValueError):
+        LinearPolicy(2, [-1, -1], [1, 1]).check_theta(theta)
+
+
+@pytest.mark.parametrize("theta", [np.ones(3), np.ones((4, 1)), np.array([1, 1, 1, np.nan])])
+def test_rbf_check_theta_errors(theta):
+    with pytest.raises(ValueError):
+        RBFPolicy([4, 8, 12, 16], [4, 4, 4, 4], 1e-5, 5).check_theta(theta)
+
+
+def test_check_theta_accepts_lists_as_float64():
+    theta = LinearPolicy(2, [-1], [1]).check_theta([[1, 2]])
+    assert theta.dtype == np.float64 and theta.shape == (1, 2)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: policies.py:43 raw_action uses `features @ weights` (BLAS); the "
+                                       "result for one state depends on how many states are in the call (gemv for "
+                                       "1 row vs gemm for many): act(θ, S)[i] != act(θ, S[i:i+1]) by 1 ulp for ~40% "
+                                       "of states, so a per-step controller and the batched offline rollout/audit "
+                                       "are not bit-identical (DESIGN invariants 1 and 2)")
+@pytest.mark.parametrize("make", [lambda: (RBFPolicy([4, 8, 12, 16], [4] * 4, 1e-5, 5.0), (4,), 1),
+                                  lambda: (LinearPolicy(9, [-1, -1], [1, 1]), (2, 9), 9)])
+def test_policy_act_is_row_wise_bit_exact(make):
+    policy, shape, dim = make()
+    rng = np.random.default_rng(0)
+    theta = rng.normal(size=shape)
+    states = rng.uniform(0, 20, size=(1000, dim))
+    batched = policy.act(theta, states)
+    one_by_one = np.concatenate([policy.act(theta, states[i:i + 1]) for i in range(len(states))])
+    np.testing.assert_array_equal(batched, one_by_one)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: policies.py:59 LinearPolicy.features does reshape(-1, state_dim), so "
+                                       "states of the wrong width, (2, 3) for state_dim 2, silently become 3 states")
+def test_linear_policy_rejects_states_of_wrong_dimension():
+    with pytest.raises(ValueError):
+        LinearPolicy(2, [-1], [1]).act(np.ones((1, 2)), np.zeros((2, 3)))
+
+
+def test_bad_policy_configs_raise():
+    with pytest.raises(ValueError):
+        LinearPolicy(2, [1.0], [-1.0])
+    with pytest.raises(ValueError):
+        LinearPolicy(2, [0.0, 0.0], [1.0])
+    with pytest.raises(ValueError):
+        RBFPolicy([1, 2], [1, 0], 0, 1)
+    with pytest.raises(ValueError):
+        RBFPolicy([1, 2], [1], 0, 1)
