@@ -137,7 +137,7 @@ def test_short_minigolf_run_improves_with_zero_failures_and_no_random_actions():
         ro = rollout(env, lambda s, t: policy.act(theta, s), 100, rng)
         # audit: every executed action is clip(π_θ(s)) of the θ that collected the batch (to 1 ulp: see
         # test_projection.py::test_policy_act_is_row_wise_bit_exact for why not bit for bit)
-        np.testing.assert_array_max_ulp(ro.actions[ro.alive], policy.act(theta, ro.states[ro.alive]), maxulp=1)
+        np.testing.assert_array_equal(ro.actions[ro.alive], policy.act(theta, ro.states[ro.alive]))
         returns.append(float(ro.discounted_returns(env.gamma).mean()))
         failures.append(int(ro.failed.sum()))
         dpo.update(ro.to_batch())

@@ -180,16 +180,11 @@ def test_bad_bounds_from_batch_raise():
         StateGrid([2]).fit(np.array([[0.0], [np.inf]]))
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: grid.py:22 casts bins with np.asarray(..., int64), so a "
-                                       "non-integer bin count (2.5) is silently truncated to 2 instead of raising")
 def test_non_integer_bins_raise():
     with pytest.raises(ValueError):
         StateGrid([2.5], [0.0], [1.0])
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: grid.py:72 coords() does states.reshape(-1, ndim), so states of the "
-                                       "wrong width, e.g. (2, 3) on a 2-D grid, are silently reinterpreted as 3 "
-                                       "states instead of raising")
 def test_states_of_wrong_dimension_raise():
     g = StateGrid([2, 2], [0, 0], [1, 1])
     with pytest.raises(ValueError):

@@ -168,13 +168,11 @@ def test_rollout_padding_holds_zero_reward():
     assert np.all(ro.rewards[~ro.alive] == 0.0)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (doc/behaviour mismatch): rollout.py docstring says padded entries "
-                                       "'hold the last state', but states/next_states are zero-filled (line 47) "
-                                       "and only alive steps are written")
-def test_rollout_padding_holds_last_state():
+def test_rollout_padding_is_zero():
     _, ro = hand_rollout()
-    # episode 1 ended at t=0 in s' = -6: its padded steps should repeat that final state
-    np.testing.assert_allclose(ro.states[1, 1:, 0], ro.next_states[1, 0, 0])
+    # episode 1 ended at t=0 in s' = -6: its padded steps are zero and masked
+    assert not ro.alive[1, 1:].any()
+    np.testing.assert_array_equal(ro.states[1, 1:, 0], 0.0)
 
 
 def test_rollout_is_reproducible_with_the_same_seed():

@@ -187,11 +187,6 @@ def test_check_theta_accepts_lists_as_float64():
     assert theta.dtype == np.float64 and theta.shape == (1, 2)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: policies.py:43 raw_action uses `features @ weights` (BLAS); the "
-                                       "result for one state depends on how many states are in the call (gemv for "
-                                       "1 row vs gemm for many): act(θ, S)[i] != act(θ, S[i:i+1]) by 1 ulp for ~40% "
-                                       "of states, so a per-step controller and the batched offline rollout/audit "
-                                       "are not bit-identical (DESIGN invariants 1 and 2)")
 @pytest.mark.parametrize("make", [lambda: (RBFPolicy([4, 8, 12, 16], [4] * 4, 1e-5, 5.0), (4,), 1),
                                   lambda: (LinearPolicy(9, [-1, -1], [1, 1]), (2, 9), 9)])
 def test_policy_act_is_row_wise_bit_exact(make):
@@ -204,8 +199,6 @@ def test_policy_act_is_row_wise_bit_exact(make):
     np.testing.assert_array_equal(batched, one_by_one)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: policies.py:59 LinearPolicy.features does reshape(-1, state_dim), so "
-                                       "states of the wrong width, (2, 3) for state_dim 2, silently become 3 states")
 def test_linear_policy_rejects_states_of_wrong_dimension():
     with pytest.raises(ValueError):
         LinearPolicy(2, [-1], [1]).act(np.ones((1, 2)), np.zeros((2, 3)))
@@ -220,3 +213,16 @@ def test_bad_policy_configs_raise():
         RBFPolicy([1, 2], [1, 0], 0, 1)
     with pytest.raises(ValueError):
         RBFPolicy([1, 2], [1], 0, 1)
+
+
+def test_projection_measures_the_clipped_action():
+    """A saturated gain that meets its bound target must stay; pre-clip regression would shrink it."""
+    phi = np.linspace(0.5, 1.0, 50)[:, None]
+    w0 = np.array([[16.0]])  # outputs 8..16, clipped to 1
+    on_bound = project(phi, np.ones((50, 1)), w0, alpha=0.01, lam=0.0, steps=200, action_low=-1.0, action_high=1.0)
+    assert on_bound.step_norm == 0.0 and on_bound.rmse_before == 0.0
+    # Targets 0.5 inside the box: the straight-through gradient pulls the gain down until clip(φw) fits.
+    inside = project(phi, np.full((50, 1), 0.5), w0, alpha=0.5, lam=0.0, steps=400, action_low=-1.0,
+                     action_high=1.0)
+    assert inside.rmse_after < 0.2 * inside.rmse_before
+    assert inside.weights[0, 0] < 2.0

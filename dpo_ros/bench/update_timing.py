@@ -9,19 +9,17 @@ from ..experiments.agents import DPOAgent
 from ..experiments.config import resolve_config
 from ..experiments.runner import seed_streams
 from ..experiments.setups import make_dpo, task_setup
-from ..tasks.rollout import rollout
 
 
 def recorded_batches(task: str, warmup_updates: int, seed: int = 0):
     """The batch of the initial policy and the batch after ``warmup_updates`` DPO updates."""
     config = resolve_config(task, "dpo")
-    setup = task_setup(config)
+    setup = task_setup(config, seed)
     agent = DPOAgent(config, setup)
     env_rng, algo_rng = seed_streams(seed)
     batches = {}
     for it in range(warmup_updates + 1):
-        episodes = config["batch"]["episodes"]
-        ro = rollout(setup.env, agent.behaviour(algo_rng, episodes), episodes, env_rng)
+        ro = setup.collect(agent.behaviour(algo_rng, setup.episodes), env_rng)
         if it in (0, warmup_updates):
             batches[f"iteration {it}"] = (ro.to_batch(), agent.theta.copy())
         agent.learn(ro)

@@ -87,7 +87,7 @@ class DPO:
         targets = nearest_optimal_targets(batch.actions, mdp.sample_cell, result.optimal)
         t_targets = lap()
         fit = project(self.policy.features(batch.states), targets, self.policy.weights(self.theta), cfg.alpha,
-                      cfg.lam, cfg.projection_steps)
+                      cfg.lam, cfg.projection_steps, self.policy.action_low, self.policy.action_high)
         self.theta = self.policy.check_theta(self.policy.theta_from_weights(fit.weights))
         t_project = lap()
         per_cell = np.bincount(mdp.sample_cell)

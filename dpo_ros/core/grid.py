@@ -19,7 +19,10 @@ class StateGrid:
 
     def __init__(self, bins: Sequence[int], low: Sequence[float] | None = None,
                  high: Sequence[float] | None = None, sink: bool = False) -> None:
-        self.bins = np.asarray(bins, dtype=np.int64).reshape(-1)
+        raw = np.asarray(bins).reshape(-1)
+        if raw.size == 0 or not np.all(np.equal(np.mod(raw, 1), 0)):
+            raise ValueError(f"grid bins must be whole numbers, got {raw.tolist()}")
+        self.bins = raw.astype(np.int64)
         if np.any(self.bins < 1):
             raise ValueError(f"grid bins must be >= 1, got {self.bins.tolist()}")
         if float(np.prod(self.bins.astype(float))) >= _MAX_CELLS:
@@ -69,7 +72,9 @@ class StateGrid:
         """Integer cell coordinates (n, N), clipped to the grid (nearest edge cell)."""
         if not self.fitted:
             raise RuntimeError("StateGrid has no bounds yet: call fit() with the first batch")
-        states = np.asarray(states, float).reshape(-1, self.ndim)
+        states = np.asarray(states, float)
+        if states.ndim != 2 or states.shape[1] != self.ndim:
+            raise ValueError(f"states must have shape (n, {self.ndim}), got {states.shape}")
         scaled = np.floor((states - self.low) * self._inv_width)
         return np.clip(scaled, 0, self.bins - 1).astype(np.int64)
 

@@ -40,7 +40,17 @@ class _LinearInParameters:
         return theta
 
     def raw_action(self, theta: np.ndarray, states: np.ndarray) -> np.ndarray:
-        return self.features(states) @ self.weights(theta)
+        """φ(s)ᵀW summed feature by feature in a fixed order.
+
+        A BLAS matmul may round differently depending on how many states it is
+        given; the controller acts on one state at a time and must reproduce
+        the batched offline computation bit for bit.
+        """
+        phi, weights = self.features(states), self.weights(theta)
+        out = phi[..., 0:1] * weights[0]
+        for k in range(1, weights.shape[0]):
+            out = out + phi[..., k:k + 1] * weights[k]
+        return out
 
     def act(self, theta: np.ndarray, states: np.ndarray) -> np.ndarray:
         """Deterministic actions (n, D) clipped to the action box."""
@@ -58,7 +68,7 @@ class LinearPolicy(_LinearInParameters):
     def features(self, states: np.ndarray) -> np.ndarray:
         """(..., N) -> (..., N): the state itself."""
         states = np.asarray(states, float)
-        if states.shape[-1] != self.state_dim:
+        if states.ndim == 0 or states.shape[-1] != self.state_dim:
             raise ValueError(f"states must have {self.state_dim} values in the last axis, got {states.shape}")
         return states
 
@@ -81,9 +91,11 @@ class RBFPolicy(_LinearInParameters):
         self.theta_shape = (len(self.centres),)
 
     def features(self, states: np.ndarray) -> np.ndarray:
-        """(..., 1) -> (..., m) Gaussian bumps."""
+        """(..., 1) -> (..., m) Gaussian bumps; a 1-D array is n scalar states."""
         s = np.asarray(states, float)
-        if s.shape[-1] != 1:
+        if s.ndim == 1:
+            s = s[:, None]
+        if s.ndim == 0 or s.shape[-1] != 1:
             raise ValueError(f"RBFPolicy takes scalar states, shape (..., 1); got {s.shape}")
         return np.exp(-((s - self.centres) ** 2) / (2.0 * self.widths**2))
 

@@ -4,12 +4,13 @@ Targets: every sample s in cell X is paired with the optimal action of X
 nearest (Euclidean) to the action the policy took in s — so the new policy
 changes as little as the optimum allows.
 
-Regression: θ' minimises  RMSE(φ(s)ᵀW(θ') − target) + λ‖θ' − θ‖₂  (Frobenius
-norm on θ, RMSE over samples of the Euclidean action error) on the policy's
-output before clipping; every target is an executed action, so it lies in the
-action box. Adam with learning rate α runs a fixed number of steps from θ — the
-thesis's gradient-based projection. The loss is a function of the Gram
-matrix ΦᵀΦ only, so each step costs O(m²D), independent of the batch size.
+Regression: θ' minimises  RMSE(clip(φ(s)ᵀW(θ')) − target) + λ‖θ' − θ‖₂
+(Frobenius norm on θ, RMSE over samples of the Euclidean action error) on the
+clipped action the robot would execute: a saturated controller (a turn gain of
+16 on a ±1 actuator) must not be dragged to the linear range just because its
+targets are executed, hence in-box, actions. Adam with learning rate α runs a
+fixed number of steps from θ — the thesis's gradient-based projection — with a
+straight-through gradient at the clip, and the lowest-loss iterate is kept.
 """
 from __future__ import annotations
 
@@ -48,36 +49,32 @@ class ProjectionResult:
 
 
 def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, alpha: float, lam: float,
-            steps: int) -> ProjectionResult:
-    """Adam on RMSE + λ‖ΔW‖ from ΔW = 0; returns the lowest-loss iterate (deterministic)."""
-    n, (m, d) = len(features), weights.shape
-    # Column-stacked ΔW: the loss is a quadratic form in kron(I_D, ΦᵀΦ/n) under a square root.
-    hessian = np.kron(np.eye(d), features.T @ features / n)
-    residual = targets - features @ weights
-    cross = (features.T @ residual / n).T.reshape(-1)
-    base = float(np.sum(residual**2) / n)
+            steps: int, action_low=-np.inf, action_high=np.inf) -> ProjectionResult:
+    """Adam on RMSE(clip(ΦW′) − Y) + λ‖W′ − W‖ from W′ = W; returns the lowest-loss iterate (deterministic)."""
+    n = len(features)
     beta1, beta2, eps = 0.9, 0.999, 1e-8
-    x = np.zeros(m * d)
-    first_moment, second_moment = np.zeros_like(x), np.zeros_like(x)
-    rmse0 = np.sqrt(base)
-    best_x, best_loss, best_rmse = x, rmse0, rmse0
-    for t in range(1, steps + 1):
-        hx = hessian @ x
-        rmse = np.sqrt(max(x @ hx - 2.0 * (cross @ x) + base, 0.0))
-        norm = np.sqrt(x @ x)
+    delta = np.zeros_like(weights)
+    first_moment, second_moment = np.zeros_like(delta), np.zeros_like(delta)
+    best, rmse0 = None, None
+    for t in range(steps + 1):
+        residual = np.clip(features @ (weights + delta), action_low, action_high) - targets
+        rmse = float(np.sqrt(np.sum(residual * residual) / n))
+        norm = float(np.sqrt(np.sum(delta * delta)))
         loss = rmse + lam * norm
-        if loss < best_loss:
-            best_x, best_loss, best_rmse = x, loss, rmse
-        grad = (hx - cross) / max(rmse, 1e-12)
+        rmse0 = rmse if rmse0 is None else rmse0
+        if best is None or loss < best[0]:
+            best = (loss, rmse, delta)
+        if t == steps:
+            break
+        # Straight-through gradient of the clip: a saturated output that misses its target
+        # is pulled back as if unclipped; one that meets it has zero residual.
+        grad = features.T @ residual / (n * max(rmse, 1e-12))
         if norm > 0:
-            grad += (lam / norm) * x
+            grad = grad + (lam / norm) * delta
         first_moment = beta1 * first_moment + (1 - beta1) * grad
         second_moment = beta2 * second_moment + (1 - beta2) * grad * grad
-        x = x - (alpha / (1 - beta1**t)) * first_moment / (np.sqrt(second_moment / (1 - beta2**t)) + eps)
-    hx = hessian @ x
-    rmse = np.sqrt(max(x @ hx - 2.0 * (cross @ x) + base, 0.0))
-    if rmse + lam * np.sqrt(x @ x) < best_loss:
-        best_x, best_loss, best_rmse = x, rmse + lam * np.sqrt(x @ x), rmse
-    delta = best_x.reshape(d, m).T
-    return ProjectionResult(weights=weights + delta, rmse_before=float(rmse0), rmse_after=float(best_rmse),
-                            loss_after=float(best_loss), step_norm=float(np.sqrt(best_x @ best_x)))
+        delta = delta - (alpha / (1 - beta1 ** (t + 1))) * first_moment / (
+            np.sqrt(second_moment / (1 - beta2 ** (t + 1))) + eps)
+    loss, rmse, delta = best
+    return ProjectionResult(weights=weights + delta, rmse_before=rmse0, rmse_after=rmse, loss_after=loss,
+                            step_norm=float(np.sqrt(np.sum(delta * delta))))

@@ -35,6 +35,14 @@ class DPOAgent:
     def random_actions(rollout: Rollout) -> int:
         return 0
 
+    def visitation(self, rollout: Rollout, dims) -> np.ndarray:
+        """Share of the batch's states in each cell of the grid projected on two dimensions."""
+        coords = self.dpo.grid.coords(rollout.to_batch().states)[:, list(dims)]
+        bins = self.dpo.grid.bins[list(dims)]
+        counts = np.zeros(tuple(bins))
+        np.add.at(counts, tuple(coords.T), 1.0)
+        return counts / counts.sum()
+
 
 class ReinforceAgent:
     """GPOMDP with a Gaussian policy whose mean is the deterministic policy's output: every action is random."""

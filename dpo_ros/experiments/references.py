@@ -29,3 +29,17 @@ def minigolf_optimal_return(env: Minigolf) -> float:
     """Expected optimal return for a start uniform in (0, s_max]."""
     _, values = minigolf_optimal_values(env)
     return float(values.mean())
+
+
+def robot_policy_return(theta: np.ndarray, world_config: dict, seed: int, episodes: int, steps: int) -> float:
+    """Mean undiscounted return of clip(θ s) over ``episodes`` episodes of World(seed)'s reset sequence."""
+    from sim_bridge.world import World
+
+    world = World(world_config, seed=seed)
+    total = 0.0
+    for _ in range(episodes):
+        obs = world.reset()
+        for _ in range(steps):
+            obs, reward, _ = world.step(np.clip(theta @ obs, -1.0, 1.0))
+            total += reward
+    return total / episodes

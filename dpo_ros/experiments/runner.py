@@ -12,7 +12,6 @@ from typing import Optional
 
 import numpy as np
 
-from ..tasks.rollout import rollout
 from .agents import make_agent
 from .setups import task_setup
 
@@ -24,40 +23,45 @@ def seed_streams(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
 
 
 def run_seed(config: dict, seed: int, progress=None) -> dict:
-    setup = task_setup(config)
+    setup = task_setup(config, seed)
     agent = make_agent(config, setup)
     env_rng, algo_rng = seed_streams(seed)
     curves = {"return": [], "failures": [], "update_seconds": [], "sample_seconds": [], "random_actions": []}
     thetas = [agent.theta.tolist()]
+    visits = {}
+    dims = config.get("report", {}).get("visitation_dims")
     for iteration in range(config["iterations"]):
         start = time.perf_counter()
-        episodes = config["batch"]["episodes"]
-        ro = rollout(setup.env, agent.behaviour(algo_rng, episodes), episodes, env_rng)
+        ro = setup.collect(agent.behaviour(algo_rng, setup.episodes), env_rng)
         sampled = time.perf_counter()
         agent.learn(ro)
         learned = time.perf_counter()
-        curves["return"].append(float(ro.discounted_returns(setup.env.gamma).mean()))
+        curves["return"].append(float(np.mean(setup.returns(ro))))
         curves["failures"].append(int(ro.failed.sum()))
         curves["sample_seconds"].append(sampled - start)
         curves["update_seconds"].append(learned - sampled)
         curves["random_actions"].append(int(agent.random_actions(ro)))
         thetas.append(agent.theta.tolist())
+        if dims and hasattr(agent, "visitation") and iteration in (0, config["iterations"] - 1):
+            visits["first" if iteration == 0 else "last"] = agent.visitation(ro, dims).tolist()
         if progress is not None:
             progress.put((seed, iteration, curves["return"][-1], curves["failures"][-1], learned - sampled))
-    return {"seed": seed, "curves": curves, "thetas": thetas}
+    references = setup.references() if setup.references is not None else {}
+    return {"seed": seed, "curves": curves, "thetas": thetas, "visitation": visits, "references": references}
 
 
 def summarise(config: dict, results: list[dict]) -> dict:
     returns = np.array([r["curves"]["return"] for r in results])
     failures = np.array([r["curves"]["failures"] for r in results])
     tail = min(10, returns.shape[1])
-    return {
+    summary = {
         "task": config["task"], "algo": config["algo"], "seeds": [r["seed"] for r in results],
         "iterations": config["iterations"], "config": config,
         "curves": {"return": returns.tolist(), "failures": failures.tolist()},
         "summary": {
             "return_mean_over_iterations": float(returns.mean()),
             "return_final": float(returns[:, -tail:].mean()),
+            "return_worst_batch": float(returns.min()),
             "failures_total": int(failures.sum()),
             "failures_per_batch_mean": float(failures.mean()),
             "random_actions": int(sum(sum(r["curves"]["random_actions"]) for r in results)),
@@ -68,6 +72,16 @@ def summarise(config: dict, results: list[dict]) -> dict:
             "sample_seconds_median": float(np.median([r["curves"]["sample_seconds"] for r in results])),
         },
     }
+    if results[0]["references"]:
+        keys = results[0]["references"]
+        summary["reference"] = {k: float(np.mean([r["references"][k] for r in results])) for k in keys}
+        summary["reference_per_seed"] = [r["references"] for r in results]
+        pre, post = summary["reference"]["prefault_return"], summary["reference"]["postfault_return"]
+        summary["summary"]["recovery"] = (summary["summary"]["return_final"] - post) / (pre - post)
+    if results[0]["visitation"]:
+        summary["visitation"] = {k: np.mean([r["visitation"][k] for r in results], axis=0).tolist()
+                                 for k in results[0]["visitation"]}
+    return summary
 
 
 def write_json_atomic(path: Path, data) -> None:

@@ -2,12 +2,19 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from functools import partial
+from typing import Any, Callable, Optional
 
 import numpy as np
+import yaml
 
-from ..core import DPO, DPOConfig, RBFPolicy, StateGrid, TaskModel, TransitionModelConfig
+from ..config_files import config_dir
+from ..core import DPO, DPOConfig, LinearPolicy, RBFPolicy, StateGrid, TaskModel, TransitionModelConfig
 from ..tasks.minigolf import Minigolf, MinigolfConfig
+from ..tasks.robot import RobotAdaptation
+from ..tasks.rollout import Rollout, rollout
+
+FACTORY_POLICY_FILE = "robot_factory_policy.yaml"
 
 
 @dataclass
@@ -16,23 +23,61 @@ class TaskSetup:
     policy: Any
     theta0: np.ndarray
     task_model: TaskModel
+    episodes: int  # episodes per batch, as the behaviour sees them
+    collect: Callable[[Callable, np.random.Generator], Rollout]
+    returns: Callable[[Rollout], np.ndarray]  # the per-episode returns a summary reports
+    references: Optional[Callable[[], dict]] = None  # task-specific reference returns for this seed
 
 
-def minigolf_setup(config: dict) -> TaskSetup:
+def minigolf_setup(config: dict, seed: int) -> TaskSetup:
     env = Minigolf(MinigolfConfig(**config["env"]))
     p = config["policy"]
     policy = RBFPolicy(p["centres"], p["widths"], env.config.action_low, env.config.action_high)
-    return TaskSetup(env=env, policy=policy, theta0=np.asarray(p["theta0"], float), task_model=env.task_model())
+    episodes = config["batch"]["episodes"]
+    return TaskSetup(env=env, policy=policy, theta0=np.asarray(p["theta0"], float), task_model=env.task_model(),
+                     episodes=episodes, collect=lambda behaviour, rng: rollout(env, behaviour, episodes, rng),
+                     returns=lambda ro: ro.discounted_returns(env.gamma))
 
 
-TASKS: dict[str, Callable[[dict], TaskSetup]] = {"minigolf": minigolf_setup}
+def load_factory_theta() -> np.ndarray:
+    with open(config_dir() / FACTORY_POLICY_FILE) as fh:
+        return np.asarray(yaml.safe_load(fh)["theta"], float)
 
 
-def task_setup(config: dict) -> TaskSetup:
+def robot_theta0(value) -> np.ndarray:
+    return load_factory_theta() if value == "factory" else np.asarray(value, float)
+
+
+def robot_setup(config: dict, seed: int) -> TaskSetup:
+    b = config["batch"]
+    env = RobotAdaptation(config["env"], seed, b["episodes"], b["steps"], b["mode"])
+    policy = LinearPolicy(env.state_dim, env.action_low, env.action_high)
+    theta0 = robot_theta0(config["policy"]["theta0"])
+    return TaskSetup(env=env, policy=policy, theta0=policy.check_theta(theta0), task_model=TaskModel(),
+                     episodes=env.episodes_per_batch, collect=lambda behaviour, rng: env.collect(behaviour),
+                     returns=env.segment_returns, references=partial(robot_references, config, seed, theta0))
+
+
+def robot_references(config: dict, seed: int, theta: np.ndarray) -> dict:
+    """The starting policy's return without and with the configured fault, on this seed's episodes."""
+    from .references import robot_policy_return
+
+    episodes, steps = config["reference"]["episodes"], config["batch"]["steps"]
+    world = dict(config["env"])
+    faulty = robot_policy_return(theta, world, seed, episodes, steps)
+    world["compass_offset_deg"] = 0.0
+    return {"prefault_return": robot_policy_return(theta, world, seed, episodes, steps), "postfault_return": faulty}
+
+
+TASKS: dict[str, Callable[[dict, int], TaskSetup]] = {"minigolf": minigolf_setup, "robot-adaptation": robot_setup}
+
+
+def task_setup(config: dict, seed: int = 0) -> TaskSetup:
     try:
-        return TASKS[config["task"]](config)
+        make = TASKS[config["task"]]
     except KeyError:
         raise ValueError(f"unknown task {config['task']!r}; choose one of {', '.join(TASKS)}") from None
+    return make(config, seed)
 
 
 def make_grid(config: dict) -> StateGrid:
@@ -50,7 +95,7 @@ def dpo_config(config: dict, gamma: float, horizon: int | None) -> DPOConfig:
 
 def make_dpo(config: dict, setup: TaskSetup) -> DPO:
     gamma = setup.env.gamma
-    horizon = setup.env.horizon if gamma >= 1 else None
+    horizon = config["dpo"].get("horizon") or (setup.env.horizon if gamma >= 1 else None)
     return DPO(setup.policy, setup.theta0, make_grid(config), dpo_config(config, gamma, horizon), setup.task_model)
 
 

@@ -38,8 +38,8 @@ def rollout(env, behaviour: Callable[[np.ndarray, np.ndarray], np.ndarray], n_ep
     """Run n_episodes in lockstep; ``behaviour(states (E', N), episodes (E',)) -> actions (E', D)``
     for the E' episodes still running (per-episode behaviours such as PGPE's use the ids).
 
-    Finished episodes are not stepped again; their padded entries hold the
-    last state and zero reward, masked by ``alive``.
+    Finished episodes are not stepped again; their padded entries are zero,
+    masked by ``alive``.
     """
     horizon = env.horizon
     state = env.reset(n_episodes, rng)

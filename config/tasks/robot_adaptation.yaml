@@ -1,0 +1,49 @@
+# Robot Adaptation, thesis §6.3 and Table 6.8: the factory policy after a 20° goal-compass fault.
+# Every key can be overridden with --set section.key=value.
+task: robot-adaptation
+iterations: 100
+env:                      # sim_bridge.world.WorldConfig
+  frame_skip: 10          # 10 × 2 ms physics steps per control step (50 Hz)
+  goal_radius: 0.3
+  goal_bonus: 1.0
+  placement_extent: 2.0
+  goal_min_distance: 0.4
+  compass_offset_deg: 20.0  # the fault, on from the first batch
+policy:
+  theta0: factory         # config/robot_factory_policy.yaml, or a 2×9 list
+batch:
+  episodes: 10
+  steps: 200
+  mode: episodic          # episodic: reset before each episode; continuous: one stream, never reset
+grid:
+  bins: [5, 5, 5, 5, 5, 5, 5, 5, 5]
+  low: null               # null: bounds from the first batch
+  high: null
+  sink: false
+dpo:
+  alpha: 0.005
+  lam: 0.05
+  model: delta
+  lipschitz: 0.0
+  horizon: 200            # γ = 1: finite-horizon planning over one episode
+  epsilon: 1.0e-7
+  tie_tolerance: 1.0e-6
+  projection_steps: 1000
+pgpe:
+  alpha: 1.0
+  sigma0: 0.5
+  rule: natural
+reference:
+  episodes: 100           # episodes for the pre-/post-fault returns of θ0, per seed
+report:
+  visitation_dims: [2, 3] # compass cos, sin: the heat map of Figures 6.4–6.7
+factory:                  # the pre-deployment PGPE training (python -m dpo_ros.experiments factory)
+  iterations: 150
+  sigma0: 0.1
+  alpha: 1.0
+  checkpoint_every: 10    # ρ checkpoints scored on validation episodes; the best one ships
+  validation_episodes: 30
+  evaluation_episodes: 100
+algorithms:
+  dpo: {}
+  pgpe: {}
