@@ -32,7 +32,8 @@ dpo:
   lipschitz: 0.0
   epsilon: 1.0e-7
   tie_tolerance: 1.0e-6
-  projection_steps: 1000
+  projection_steps: 1000      # Adam steps of the projection at most
+  projection_patience: 100    # ... stopping once this many in a row found no lower loss
 reinforce:
   alpha: 0.05
   log_std: -2.0

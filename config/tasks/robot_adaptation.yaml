@@ -28,7 +28,8 @@ dpo:
   horizon: 200            # γ = 1: finite-horizon planning over one episode
   epsilon: 1.0e-7
   tie_tolerance: 1.0e-6
-  projection_steps: 1000
+  projection_steps: 1000      # Adam steps of the projection at most
+  projection_patience: 100    # ... stopping once this many in a row found no lower loss
 pgpe:
   alpha: 1.0
   sigma0: 0.5

@@ -25,6 +25,7 @@ class DPOConfig:
     epsilon: float = 1e-7  # value-iteration stop (eq. 4.13)
     tie_tolerance: float = 1e-6  # Q within this of the best counts as optimal
     projection_steps: int = 1000
+    projection_patience: int = 100  # stop once this many Adam steps in a row found no lower loss
     max_sweeps: int = 100_000
 
     def __post_init__(self) -> None:
@@ -33,6 +34,8 @@ class DPOConfig:
                 raise ValueError(f"dpo.{name} must be > 0, got {getattr(self, name)}")
         if self.lam < 0:
             raise ValueError(f"dpo.lam must be >= 0, got {self.lam}")
+        if self.projection_patience < 1:
+            raise ValueError(f"dpo.projection_patience must be >= 1, got {self.projection_patience}")
         if self.projection_steps < 1:
             raise ValueError(f"dpo.projection_steps must be >= 1, got {self.projection_steps}")
 
@@ -87,7 +90,8 @@ class DPO:
         targets = nearest_optimal_targets(batch.actions, mdp.sample_cell, result.optimal)
         t_targets = lap()
         fit = project(self.policy.features(batch.states), targets, self.policy.weights(self.theta), cfg.alpha,
-                      cfg.lam, cfg.projection_steps, self.policy.action_low, self.policy.action_high)
+                      cfg.lam, cfg.projection_steps, self.policy.action_low, self.policy.action_high,
+                      cfg.projection_patience)
         self.theta = self.policy.check_theta(self.policy.theta_from_weights(fit.weights))
         t_project = lap()
         per_cell = np.bincount(mdp.sample_cell)

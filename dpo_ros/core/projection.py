@@ -49,13 +49,17 @@ class ProjectionResult:
 
 
 def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, alpha: float, lam: float,
-            steps: int, action_low=-np.inf, action_high=np.inf) -> ProjectionResult:
-    """Adam on RMSE(clip(ΦW′) − Y) + λ‖W′ − W‖ from W′ = W; returns the lowest-loss iterate (deterministic)."""
+            steps: int, action_low=-np.inf, action_high=np.inf, patience: int | None = None) -> ProjectionResult:
+    """Adam on RMSE(clip(ΦW′) − Y) + λ‖W′ − W‖ from W′ = W; returns the lowest-loss iterate (deterministic).
+
+    Stops after ``steps`` steps, or earlier once ``patience`` steps in a row
+    found no lower loss: Adam then only oscillates at the scale of α.
+    """
     n = len(features)
     beta1, beta2, eps = 0.9, 0.999, 1e-8
     delta = np.zeros_like(weights)
     first_moment, second_moment = np.zeros_like(delta), np.zeros_like(delta)
-    best, rmse0 = None, None
+    best, rmse0, best_step = None, None, 0
     for t in range(steps + 1):
         residual = np.clip(features @ (weights + delta), action_low, action_high) - targets
         rmse = float(np.sqrt(np.sum(residual * residual) / n))
@@ -63,8 +67,8 @@ def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, alph
         loss = rmse + lam * norm
         rmse0 = rmse if rmse0 is None else rmse0
         if best is None or loss < best[0]:
-            best = (loss, rmse, delta)
-        if t == steps:
+            best, best_step = (loss, rmse, delta), t
+        if t == steps or (patience is not None and t - best_step >= patience):
             break
         # Straight-through gradient of the clip: a saturated output that misses its target
         # is pulled back as if unclipped; one that meets it has zero residual.

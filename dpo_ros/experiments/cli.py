@@ -24,6 +24,22 @@ def _plot(args) -> int:
     return 0
 
 
+def _factory(args) -> int:
+    from ..config_files import config_dir
+    from .factory import train_factory_policy, write_factory_policy
+    from .setups import FACTORY_POLICY_FILE
+
+    out = Path(args.out) if args.out else config_dir() / FACTORY_POLICY_FILE
+    result = train_factory_policy(args.seed, args.set or [], args.iterations)
+    command = " ".join(["python -m dpo_ros.experiments factory", f"--seed {args.seed}"]
+                       + ([f"--iterations {args.iterations}"] if args.iterations else [])
+                       + [f"--set {a}" for a in args.set or []])
+    write_factory_policy(result, out, command)
+    print(f"factory policy: return {result['return']:.3f} vs goal-seeking {result['goal_seeking_return']:.3f} "
+          f"({result['evaluation']}) -> {out}")
+    return 0
+
+
 def _demo(args) -> int:
     """Minigolf side by side: DPO against REINFORCE (short, so a fresh machine sees a result quickly)."""
     root = Path(args.out)
@@ -55,6 +71,12 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("dirs", nargs="+")
     plot.add_argument("--output", "-o", default=None)
     plot.set_defaults(func=_plot)
+    factory = sub.add_parser("factory", help="train the pre-fault robot policy with PGPE (no fault)")
+    factory.add_argument("--seed", type=int, default=0)
+    factory.add_argument("--iterations", type=int, default=None, help="default: factory.iterations of the config")
+    factory.add_argument("--out", default=None, help="default: config/robot_factory_policy.yaml")
+    factory.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE")
+    factory.set_defaults(func=_factory)
     demo = sub.add_parser("demo", help="the main job (see README)")
     demo.add_argument("--out", default="runs/demo")
     demo.add_argument("--seeds", type=int, default=2)

@@ -90,7 +90,8 @@ def dpo_config(config: dict, gamma: float, horizon: int | None) -> DPOConfig:
     model = TransitionModelConfig(name=d["model"], lipschitz=d.get("lipschitz", 0.0),
                                   a_matrix=_tuple_rows(d.get("a_matrix")))
     return DPOConfig(gamma=gamma, alpha=d["alpha"], lam=d["lam"], model=model, horizon=horizon,
-                     epsilon=d["epsilon"], tie_tolerance=d["tie_tolerance"], projection_steps=d["projection_steps"])
+                     epsilon=d["epsilon"], tie_tolerance=d["tie_tolerance"], projection_steps=d["projection_steps"],
+                     projection_patience=d["projection_patience"])
 
 
 def make_dpo(config: dict, setup: TaskSetup) -> DPO:
