@@ -1,10 +1,29 @@
-"""``python -m dpo_ros.bench [update --task T]``: runnable benchmarks, ratios against same-run baselines."""
+"""``python -m dpo_ros.bench [update|world|ros]``: runnable benchmarks, ratios against same-run baselines.
+
+Without a sub-command every benchmark runs.
+"""
 from __future__ import annotations
 
 import argparse
 import sys
 
-from . import update_timing
+
+def _update(args) -> None:
+    from . import update_timing
+
+    update_timing.run(args.task, args.repeats)
+
+
+def _world(args) -> None:
+    from .world_speed import measure_world_speed
+
+    r = measure_world_speed(args.steps)
+    print(f"world: World.step {r['world_steps_per_s']:,.0f} control steps/s vs bare mj_step "
+          f"{r['bare_steps_per_s']:,.0f}/s on the same model (×{r['frame_skip']} physics steps): "
+          f"World/bare time ratio {r['overhead_ratio']:.2f}, {r['overhead_us_per_step']:.1f} µs extra per step")
+
+
+BENCHES = {"update": _update, "world": _world}
 
 
 def main(argv=None) -> int:
@@ -13,9 +32,14 @@ def main(argv=None) -> int:
     update = sub.add_parser("update", help="DPO.update phases on recorded batches")
     update.add_argument("--task", default="minigolf")
     update.add_argument("--repeats", type=int, default=7)
+    world = sub.add_parser("world", help="World.step against bare mujoco.mj_step")
+    world.add_argument("--steps", type=int, default=20_000)
     args = parser.parse_args(argv)
-    if args.what in (None, "update"):
-        update_timing.run(getattr(args, "task", "minigolf"), getattr(args, "repeats", 7))
+    if args.what is not None:
+        BENCHES[args.what](args)
+        return 0
+    for name, bench in BENCHES.items():
+        bench(parser.parse_args([name]))
     return 0
 
 

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from .config import ConfigError, resolve_config
-from .plots import plot_learning_figure
+from .plots import plot_learning_figure, plot_visitation
 from .runner import run_experiment
 
 
@@ -21,6 +21,24 @@ def _run(args) -> int:
 def _plot(args) -> int:
     out = Path(args.output) if args.output else Path(args.dirs[0]) / "figure.png"
     print(plot_learning_figure([Path(d) for d in args.dirs], out))
+    if args.visitation:
+        print(plot_visitation(Path(args.dirs[0]), out.with_name(out.stem + "_visitation.png")))
+    return 0
+
+
+def _table(args) -> int:
+    """A markdown row per run directory: what docs/results.md quotes."""
+    from .plots import label_of, load_summaries
+
+    print("| run | seeds × iterations | mean return over iterations | final return (last 10) | worst batch |"
+          " failures per batch | random actions | recovery |")
+    print("|---|---|---|---|---|---|---|---|")
+    for d, s in zip(args.dirs, load_summaries([Path(d) for d in args.dirs])):
+        m = s["summary"]
+        recovery = f"{m['recovery']:.2f}" if "recovery" in m else "–"
+        print(f"| {label_of(s)} | {len(s['seeds'])} × {s['iterations']} | {m['return_mean_over_iterations']:.3f} |"
+              f" {m['return_final']:.3f} | {m['return_worst_batch']:.3f} | {m['failures_per_batch_mean']:.2f} |"
+              f" {m['random_actions']} | {recovery} |")
     return 0
 
 
@@ -70,7 +88,12 @@ def build_parser() -> argparse.ArgumentParser:
     plot = sub.add_parser("plot", help="learning curves of one or more run directories")
     plot.add_argument("dirs", nargs="+")
     plot.add_argument("--output", "-o", default=None)
+    plot.add_argument("--visitation", action="store_true",
+                      help="also the visited-cell heat map of the first directory (Figures 6.4–6.7)")
     plot.set_defaults(func=_plot)
+    table = sub.add_parser("table", help="markdown summary table of run directories")
+    table.add_argument("dirs", nargs="+")
+    table.set_defaults(func=_table)
     factory = sub.add_parser("factory", help="train the pre-fault robot policy with PGPE (no fault)")
     factory.add_argument("--seed", type=int, default=0)
     factory.add_argument("--iterations", type=int, default=None, help="default: factory.iterations of the config")

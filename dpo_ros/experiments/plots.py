@@ -30,7 +30,7 @@ def load_summaries(dirs: Sequence[Path]) -> list[dict]:
 
 def label_of(summary: dict) -> str:
     cfg = summary["config"]
-    if summary["algo"].startswith("dpo") and "grid" in cfg and len(cfg["grid"]["bins"]) > 1:
+    if summary["algo"].startswith("dpo") and "grid" in cfg and 1 < len(cfg["grid"]["bins"]) <= 3:
         return f"{summary['algo']} {'×'.join(map(str, cfg['grid']['bins']))}"
     return summary["algo"]
 
@@ -46,23 +46,38 @@ def plot_curves(ax, summaries: list[dict], key: str) -> None:
     ax.grid(alpha=0.3)
 
 
+def summary_references(summaries: list[dict]) -> dict:
+    """Reference lines a summary carries: the robot's pre- and post-fault returns of θ0."""
+    ref = next((s["reference"] for s in summaries if "reference" in s), {})
+    lines = {}
+    if "prefault_return" in ref:
+        lines["θ0 before the fault"] = (ref["prefault_return"], "--", "k")
+    if "postfault_return" in ref:
+        lines["θ0 after the fault"] = (ref["postfault_return"], ":", "r")
+    return lines
+
+
 def plot_learning_figure(dirs: Sequence[Path], out: Path, references: Optional[dict] = None,
                          title: Optional[str] = None) -> Path:
-    """Return per iteration (left) and, when the task counts them, failures per batch (right)."""
+    """Return per iteration (left) and, when the task counts them, failures per batch (right).
+
+    ``references`` maps a label to (value, line style, colour), drawn as horizontal lines.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     summaries = load_summaries(dirs)
+    references = {**summary_references(summaries), **(references or {})}
     with_failures = any(np.asarray(s["curves"].get("failures", [[0]])).any() or s["task"] == "minigolf"
                         for s in summaries)
     fig, axes = plt.subplots(1, 2 if with_failures else 1, figsize=(11 if with_failures else 6.5, 4.2),
                              squeeze=False)
     ax = axes[0, 0]
     plot_curves(ax, summaries, "return")
-    for name, (value, style) in (references or {}).items():
-        ax.axhline(value, ls=style, color="k" if style == "--" else "r", lw=1, label=name)
+    for name, (value, style, colour) in references.items():
+        ax.axhline(value, ls=style, color=colour, lw=1, label=f"{name} ({value:.2f})")
     gamma = summaries[0]["config"].get("env", {}).get("gamma")
     ax.set_ylabel(f"average return (γ = {gamma})" if gamma is not None else "average return")
     ax.legend(fontsize=8)
@@ -73,6 +88,41 @@ def plot_learning_figure(dirs: Sequence[Path], out: Path, references: Optional[d
     fig.suptitle(title or f"{summaries[0]['task']}: mean over {seeds} seeds, 95 % bootstrapped confidence bands",
                  fontsize=10)
     fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_visitation(summary_dir: Path, out: Path) -> Path:
+    """Figures 6.4–6.7: visit shares of grid cells projected on two state dimensions, first and last batch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    summary = load_summaries([summary_dir])[0]
+    if "visitation" not in summary:
+        raise ValueError(f"{summary_dir} has no visitation record (only DPO runs with report.visitation_dims)")
+    dims = summary["config"]["report"]["visitation_dims"]
+    names = [f"state {d}" for d in dims]
+    if summary["task"] == "robot-adaptation":
+        from sim_bridge.world import OBSERVATION_NAMES
+
+        names = [OBSERVATION_NAMES[d] for d in dims]
+    panels = [("first", "first iteration"), ("last", f"iteration {summary['iterations']}")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(10, 4.4))
+    for ax, (key, title) in zip(axes, panels):
+        grid = np.asarray(summary["visitation"][key])
+        image = ax.imshow(grid, cmap="viridis", vmin=0, vmax=1, origin="upper")
+        for (i, j), v in np.ndenumerate(grid):
+            ax.text(j, i, f"{v:.2f}", ha="center", va="center", color="w" if v < 0.5 else "k", fontsize=8)
+        ax.set_title(title)
+        ax.set_ylabel(f"{names[0]} bin")
+        ax.set_xlabel(f"{names[1]} bin")
+    fig.colorbar(image, ax=axes, shrink=0.8, label="share of visits")
+    fig.suptitle(f"{summary['task']}: visited cells of {summary['algo']}, mean over {len(summary['seeds'])} seeds",
+                 fontsize=10)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
     plt.close(fig)
