@@ -1,0 +1,1 @@
+"""Benchmarks (python -m dpo_ros.bench)."""
