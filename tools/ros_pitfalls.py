@@ -104,6 +104,56 @@ CASES = {
             print("spawn child", "HUNG" if p.is_alive() else f"exit={p.exitcode}")
             rclpy.shutdown()
     """,
+    # synchronous Client.call() from inside a callback of the same SingleThreadedExecutor
+    "sync_call_inside_callback_deadlocks": """
+        from std_srvs.srv import Trigger
+        rclpy.init(); n = rclpy.create_node("a"); ex = SingleThreadedExecutor(); ex.add_node(n)
+        n.create_service(Trigger, "t", lambda req, resp: resp)
+        cli = n.create_client(Trigger, "t"); cli.wait_for_service(timeout_sec=5)
+        out = []
+        def cb():
+            timer.cancel(); t0 = time.monotonic()
+            r = cli.call(Trigger.Request(), timeout_sec=2.0)
+            out.append("call() returned %s after %.1fs" % (r, time.monotonic() - t0))
+        timer = n.create_timer(0.1, cb)
+        end = time.monotonic() + 4
+        while not out and time.monotonic() < end: ex.spin_once(timeout_sec=0.1)
+        print(out[0] if out else "no result"); rclpy.shutdown()
+    """,
+    # awaiting call_async inside a callback: the pending coroutine keeps the default
+    # MutuallyExclusiveCallbackGroup busy, so a client/service in that group never runs
+    "await_call_async_same_default_group": """
+        from std_srvs.srv import Trigger
+        rclpy.init(); n = rclpy.create_node("a"); ex = SingleThreadedExecutor(); ex.add_node(n)
+        def srv(req, resp):
+            resp.success = True; return resp
+        n.create_service(Trigger, "t", srv)
+        cli = n.create_client(Trigger, "t"); cli.wait_for_service(timeout_sec=5)
+        out = []
+        async def cb():
+            timer.cancel(); r = await cli.call_async(Trigger.Request()); out.append(r.success)
+        timer = n.create_timer(0.1, cb)
+        end = time.monotonic() + 3
+        while not out and time.monotonic() < end: ex.spin_once(timeout_sec=0.1)
+        print("result after 3 s:", out or "none (blocked)"); rclpy.shutdown()
+    """,
+    "await_call_async_separate_groups": """
+        from std_srvs.srv import Trigger
+        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+        rclpy.init(); n = rclpy.create_node("a"); ex = SingleThreadedExecutor(); ex.add_node(n)
+        def srv(req, resp):
+            resp.success = True; return resp
+        n.create_service(Trigger, "t", srv, callback_group=MutuallyExclusiveCallbackGroup())
+        cli = n.create_client(Trigger, "t", callback_group=MutuallyExclusiveCallbackGroup())
+        cli.wait_for_service(timeout_sec=5)
+        out = []
+        async def cb():
+            timer.cancel(); r = await cli.call_async(Trigger.Request()); out.append(r.success)
+        timer = n.create_timer(0.1, cb)
+        end = time.monotonic() + 3
+        while not out and time.monotonic() < end: ex.spin_once(timeout_sec=0.1)
+        print("result:", out); rclpy.shutdown()
+    """,
 }
 
 
