@@ -14,7 +14,8 @@ def _run(args) -> int:
     config = resolve_config(args.task, args.algo, args.set or [])
     if args.iterations is not None:
         config["iterations"] = args.iterations
-    run_experiment(config, list(range(args.seeds)), Path(args.out), workers=args.workers, log_every=args.log_every)
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    run_experiment(config, seeds, Path(args.out), workers=args.workers, log_every=args.log_every)
     return 0
 
 
@@ -78,7 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run TASK with ALGO over seeds 0..N-1")
     run.add_argument("task")
     run.add_argument("--algo", required=True)
-    run.add_argument("--seeds", type=int, default=1)
+    run.add_argument("--seeds", type=int, default=1, help="number of seeds (default 1)")
+    run.add_argument("--first-seed", type=int, default=0,
+                     help="seeds are first-seed … first-seed+N−1 (tuning uses seeds apart from the reported 0…N−1)")
     run.add_argument("--iterations", type=int, default=None, help="default: the task config's value")
     run.add_argument("--out", required=True)
     run.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override any config value")
