@@ -26,6 +26,9 @@ setup(
     entry_points={
         "console_scripts": [
             "dpo-experiment = dpo_ros.experiments.cli:main",
+            "sim_bridge = sim_bridge.node:main",
+            "controller = dpo_ros.nodes.controller:main",
+            "learner = dpo_ros.nodes.learner:main",
         ],
     },
 )

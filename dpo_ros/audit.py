@@ -1,0 +1,62 @@
+"""``python -m dpo_ros.audit RUN_DIR``: recompute every recorded command from its observation and θ version.
+
+Invariant 1 of the design: every command the controller sent equals
+clip(θ_v s) for the policy version v it reported. The audit reads the
+episodes the learner stored and the θ of every version the controller
+announced, recomputes each action and counts mismatches (must be 0) and
+actions that no recorded deterministic θ explains — the only way a random
+action could have been executed (must be 0).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .core import LinearPolicy
+from .nodes.run_store import RunStore
+
+
+def audit_run(run_dir: Path) -> dict:
+    store = RunStore(Path(run_dir))
+    versions = {v: np.asarray(theta, float).reshape(2, 9) for v, theta in store.load_versions().items()}
+    policy = LinearPolicy(9, -np.ones(2), np.ones(2))
+    checked = mismatches = unexplained = 0
+    worst = 0.0
+    for _, _, record in store.all_episodes():
+        have = record["versions"] >= 0
+        for version in np.unique(record["versions"][have]):
+            rows = have & (record["versions"] == version)
+            if int(version) not in versions:
+                unexplained += int(rows.sum())
+                continue
+            expected = policy.act(versions[int(version)], record["observations"][rows])
+            actual = record["actions"][rows]
+            differ = ~np.all(expected == actual, axis=1)
+            mismatches += int(differ.sum())
+            checked += int(rows.sum())
+            worst = max(worst, float(np.max(np.abs(expected - actual))))
+    return {"commands_checked": checked, "mismatches": mismatches, "unexplained_versions": unexplained,
+            "random_actions": mismatches + unexplained, "max_abs_difference": worst,
+            "versions_recorded": len(versions)}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m dpo_ros.audit", description=__doc__.split("\n\n")[0])
+    parser.add_argument("run_dir")
+    args = parser.parse_args(argv)
+    if not (Path(args.run_dir) / "policy_versions.json").exists():
+        print(f"error: {args.run_dir} is not a dpo_ros ROS run directory (no policy_versions.json)", file=sys.stderr)
+        return 2
+    result = audit_run(Path(args.run_dir))
+    print(json.dumps(result, indent=1))
+    print(f"{result['commands_checked']} commands recomputed: {result['mismatches']} mismatches, "
+          f"{result['random_actions']} actions drawn at random")
+    return 0 if result["random_actions"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,153 @@
+"""The ``controller`` node: a = clip(θ s) on every assembled observation, θ changed only through validated parameters.
+
+θ is the DOUBLE_ARRAY parameter ``theta`` (row-major ``theta_rows`` ×
+``theta_cols``). Every update is checked by an on-set-parameters callback —
+length, finite values, a per-update step bound ``max_theta_step`` — and a
+rejected one is answered with its reason and changes nothing. An accepted θ
+takes effect at the next control step under a new policy version, announced
+on the latched ``policy_updates`` topic. Every policy action is published on
+``transitions`` (step, version, observation, action) for the learner and the
+audit. If sensor data goes stale for ``stale_timeout`` wall seconds or an
+observation holds NaN/Inf, the controller commands zero and says so; it
+resumes when valid data returns. Those safety stops are not policy actions
+and are not published as transitions.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, MagneticField
+from geometry_msgs.msg import Vector3Stamped
+from std_msgs.msg import Float64MultiArray
+
+from ..core import LinearPolicy
+from ..experiments.setups import load_factory_theta
+from .observation_assembler import ObservationAssembler, observation_or_none
+from .ros_common import HISTORY_QOS, LATCHED_QOS, STREAM_QOS, as_vector, spin_main, stamp_ns
+from .theta_validation import validate_theta
+from .wire import encode_command, encode_policy_update, encode_transition
+
+ROWS, COLS = 2, 9
+
+
+class Controller(Node):
+    def __init__(self) -> None:
+        super().__init__("controller")
+        self.declare_parameter("theta_rows", ROWS, ParameterDescriptor(read_only=True, description="actions"))
+        self.declare_parameter("theta_cols", COLS, ParameterDescriptor(read_only=True, description="observations"))
+        self.declare_parameter("theta", load_factory_theta().ravel().tolist(), ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+            description="policy gains, row-major theta_rows × theta_cols: a = clip(θ s) to [-1, 1]"))
+        self.declare_parameter("max_theta_step", 1.0, ParameterDescriptor(
+            description="largest allowed |θ'_ij − θ_ij| of one update"))
+        self.declare_parameter("stale_timeout", 0.5, ParameterDescriptor(
+            description="wall seconds without a complete observation before commanding zero"))
+        self.declare_parameter("dt", 0.02, ParameterDescriptor(read_only=True, description="control step (s)"))
+        self.policy = LinearPolicy(COLS, -np.ones(ROWS), np.ones(ROWS))
+        initial, reason = validate_theta(self.get_parameter("theta").value, np.zeros((ROWS, COLS)), np.inf)
+        if initial is None:
+            raise ValueError(f"initial theta rejected: {reason}")
+        self.theta, self.pending, self.version = initial, None, 0
+        self.dt_ns = int(round(self.get_parameter("dt").value * 1e9))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.assembler = ObservationAssembler()
+        self.create_subscription(Imu, "imu", self._on_imu, STREAM_QOS)
+        self.create_subscription(MagneticField, "magnetic_field", self._on_mag, STREAM_QOS)
+        self.create_subscription(Vector3Stamped, "velocity", self._on_velocity, STREAM_QOS)
+        self.create_subscription(Vector3Stamped, "goal_compass", self._on_compass, STREAM_QOS)
+        self.pub_cmd = self.create_publisher(Float64MultiArray, "cmd", STREAM_QOS)
+        self.pub_transition = self.create_publisher(Float64MultiArray, "transitions", HISTORY_QOS)
+        self.pub_update = self.create_publisher(Float64MultiArray, "policy_updates", LATCHED_QOS)
+        self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
+        self.last_data = time.monotonic()
+        self.last_step = None  # no observation yet: nothing to stop
+
+        self.stopped = False  # commanding zero because of stale or invalid data
+        self.safety_stops = 0
+        self.create_timer(0.05, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"policy version 0, |θ|max {np.abs(self.theta).max():.3g}")
+
+    # -- θ updates --------------------------------------------------------
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name == "theta":
+                current = self.pending if self.pending is not None else self.theta
+                theta, reason = validate_theta(param.value, current, self.get_parameter("max_theta_step").value)
+                if theta is None:
+                    self.get_logger().error(f"rejected theta update: {reason}")
+                    return SetParametersResult(successful=False, reason=reason)
+                self.pending = theta
+            elif param.name == "max_theta_step" and not (isinstance(param.value, float) and param.value > 0):
+                return SetParametersResult(successful=False, reason="max_theta_step must be a float > 0")
+            elif param.name == "stale_timeout" and not (isinstance(param.value, float) and param.value > 0):
+                return SetParametersResult(successful=False, reason="stale_timeout must be a float > 0")
+        return SetParametersResult(successful=True)
+
+    def _apply_pending(self) -> None:
+        if self.pending is None:
+            return
+        self.theta, self.pending = self.pending, None
+        self.version += 1
+        self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
+        self.get_logger().info(f"policy version {self.version} in force")
+
+    # -- sensors ----------------------------------------------------------
+    def _on_imu(self, msg: Imu) -> None:
+        self._add("imu", msg.header.stamp, {"accelerometer": as_vector(msg.linear_acceleration),
+                                            "gyro": as_vector(msg.angular_velocity)})
+
+    def _on_mag(self, msg: MagneticField) -> None:
+        self._add("magnetic_field", msg.header.stamp, {"magnetometer": as_vector(msg.magnetic_field)})
+
+    def _on_velocity(self, msg: Vector3Stamped) -> None:
+        self._add("velocity", msg.header.stamp, {"velocimeter": as_vector(msg.vector)})
+
+    def _on_compass(self, msg: Vector3Stamped) -> None:
+        self._add("goal_compass", msg.header.stamp, {"compass": as_vector(msg.vector)[:2]})
+
+    def _add(self, source: str, header_stamp, readings: dict) -> None:
+        complete = self.assembler.add(source, stamp_ns(header_stamp), readings)
+        if complete is None:
+            return
+        t_ns, all_readings = complete
+        step = t_ns // self.dt_ns
+        self.last_data, self.last_step = time.monotonic(), step
+        observation, reason = observation_or_none(all_readings)
+        if observation is None:
+            self._stop(step, f"invalid sensor data at step {step}: {reason}")
+            return
+        if self.stopped:
+            self.stopped = False
+            self.get_logger().info(f"valid sensor data again at step {step}: policy resumes")
+        self._apply_pending()
+        action = self.policy.act(self.theta, observation[None, :])[0]
+        self.pub_cmd.publish(Float64MultiArray(data=encode_command(step, action)))
+        self.pub_transition.publish(Float64MultiArray(data=encode_transition(step, self.version, observation, action)))
+
+    # -- safety -----------------------------------------------------------
+    def _stop(self, step: int, why: str) -> None:
+        self.safety_stops += 1
+        if not self.stopped:
+            self.get_logger().warn(f"{why}; commanding zero until valid data returns")
+        self.stopped = True
+        self.pub_cmd.publish(Float64MultiArray(data=encode_command(step, np.zeros(ROWS))))
+
+    def _watchdog(self) -> None:
+        idle = time.monotonic() - self.last_data
+        if self.last_step is None:
+            return  # lockstep waits for the first observation; a command now would move the robot unasked
+        if idle > self.get_parameter("stale_timeout").value and not self.stopped:
+            self._stop(self.last_step, f"no sensor data for {idle:.2f} s")
+
+
+def main(args=None) -> int:
+    return spin_main(lambda argv: Controller(), args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

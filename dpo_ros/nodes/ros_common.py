@@ -1,0 +1,60 @@
+"""rclpy plumbing shared by the nodes: QoS profiles, message builders, and the init/spin/shutdown main."""
+from __future__ import annotations
+
+import sys
+from typing import Callable
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# Sensors and commands: reliable, in order; a lost step would stall lockstep.
+STREAM_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# Rewards and transitions: also kept for late joiners, so a restarted learner recovers what it missed.
+HISTORY_QOS = QoSProfile(depth=4096, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Latched announcements: the newest one reaches every late subscriber.
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def stamp(sec: int, nanosec: int) -> Time:
+    return Time(sec=int(sec), nanosec=int(nanosec))
+
+
+def stamp_ns(header_stamp) -> int:
+    return int(header_stamp.sec) * 1_000_000_000 + int(header_stamp.nanosec)
+
+
+def as_vector(msg_vector) -> np.ndarray:
+    return np.array([msg_vector.x, msg_vector.y, msg_vector.z], dtype=np.float64)
+
+
+def spin_main(make_node: Callable[[list], object], args=None, threads: int = 1) -> int:
+    """init → node → spin → clean shutdown on completion, Ctrl-C (SIGINT) or SIGTERM.
+
+    A node ends its own run by setting ``finished = True`` (and ``exit_code``).
+    """
+    argv = sys.argv if args is None else args
+    rclpy.init(args=argv)
+    node = None
+    executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+    code = 0
+    try:
+        node = make_node(rclpy.utilities.remove_ros_args(argv))
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, "finished", False):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SystemExit as exit_request:
+        code = int(exit_request.code or 0)
+    finally:
+        executor.shutdown()
+        if node is not None:
+            code = getattr(node, "exit_code", code)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,184 @@
+"""The ``sim_bridge`` node: the MuJoCo world on ROS 2 (sensors out, commands in, /clock, reset).
+
+Modes. ``lockstep``: the world advances one control step only when the
+command for the current step arrives, so a run is bit-identical to the offline
+runner with the same seed; with ``episode_steps`` > 0 it holds after that many
+steps of an episode until the ``~/reset`` service starts the next one.
+``realtime``: the world steps on the wall clock (× ``realtime_factor``) with
+the last valid command held between steps (zero-order hold).
+
+A malformed command (wrong length, NaN/Inf, a step that is not a whole number)
+is rejected with its reason logged and changes nothing: the last valid command
+stays in force. Out-of-range controls are clipped to [−1, 1] and counted.
+The compass fault is the dynamic parameter ``compass_offset_deg``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, MagneticField
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS, spin_main, stamp
+from dpo_ros.nodes.wire import MalformedMessage, decode_command, step_to_time
+from sim_bridge.world import World, WorldConfig
+
+MODES = ("lockstep", "realtime")
+STARTUP_REPUBLISH_S = 0.5  # until the first command: subscribers may not have matched yet
+
+
+class SimBridge(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_bridge")
+        world_defaults = WorldConfig()
+        self.declare_parameter("seed", 0, ParameterDescriptor(description="world seed (goal and yaw sequence)"))
+        self.declare_parameter("mode", "lockstep", ParameterDescriptor(description="lockstep | realtime"))
+        self.declare_parameter("realtime_factor", 1.0, ParameterDescriptor(description="realtime: sim speed-up"))
+        self.declare_parameter("episode_steps", 0, ParameterDescriptor(
+            description="lockstep: hold after this many steps of an episode until ~/reset (0: never hold)"))
+        for name in ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance"):
+            self.declare_parameter(name, getattr(world_defaults, name), ParameterDescriptor(read_only=True))
+        self.declare_parameter("compass_offset_deg", 0.0, ParameterDescriptor(
+            description="goal-compass fault in degrees (counter-clockwise); may change at run time"))
+        p = {name: self.get_parameter(name).value for name in
+             ("seed", "mode", "realtime_factor", "episode_steps", "frame_skip", "goal_radius", "goal_bonus",
+              "placement_extent", "goal_min_distance", "compass_offset_deg")}
+        if p["mode"] not in MODES:
+            raise ValueError(f"sim_bridge mode must be one of {MODES}, got {p['mode']!r}")
+        if not p["realtime_factor"] > 0:
+            raise ValueError(f"realtime_factor must be > 0, got {p['realtime_factor']}")
+        self.mode, self.episode_steps = p["mode"], int(p["episode_steps"])
+        world_keys = ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
+                      "compass_offset_deg")
+        self.world = World({k: p[k] for k in world_keys}, seed=int(p["seed"]))
+        self.dt_ns = int(round(self.world.model.opt.timestep * self.world.config.frame_skip * 1e9))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.pub_imu = self.create_publisher(Imu, "imu", STREAM_QOS)
+        self.pub_mag = self.create_publisher(MagneticField, "magnetic_field", STREAM_QOS)
+        self.pub_vel = self.create_publisher(Vector3Stamped, "velocity", STREAM_QOS)
+        self.pub_compass = self.create_publisher(Vector3Stamped, "goal_compass", STREAM_QOS)
+        self.pub_reward = self.create_publisher(Vector3Stamped, "reward", HISTORY_QOS)
+        self.pub_clock = self.create_publisher(Clock, "/clock", STREAM_QOS)
+        self.create_subscription(Float64MultiArray, "cmd", self._on_command, STREAM_QOS)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+
+        self.step = 0  # control steps since start; stamps are step · dt
+        self.episode = 0
+        self.steps_in_episode = 0
+        self.command = np.zeros(2)  # last valid command (zero-order hold)
+        self.commands_seen = 0
+        self.rejected_commands = 0
+        self.clipped_commands = 0
+        self.world.reset()
+        self._publish(reward=0.0)
+        if self.mode == "realtime":
+            self.create_timer(self.dt_ns / 1e9 / p["realtime_factor"], self._realtime_tick)
+        else:
+            self._startup_timer = self.create_timer(STARTUP_REPUBLISH_S, self._republish_until_commanded)
+        self.get_logger().info(f"{self.mode} world, seed {p['seed']}, dt {self.dt_ns / 1e6:g} ms, "
+                               f"compass offset {self.world.compass_offset_deg:g}°")
+
+    # -- parameters -------------------------------------------------------
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name == "compass_offset_deg":
+                value = param.value
+                if not isinstance(value, (int, float)) or not math.isfinite(value):
+                    return SetParametersResult(successful=False, reason="compass_offset_deg must be a finite number")
+        for param in params:
+            if param.name == "compass_offset_deg":
+                self.world.compass_offset_deg = float(param.value)  # between steps: callbacks are serialised
+                self.get_logger().warn(f"compass offset set to {float(param.value):g}°")
+        return SetParametersResult(successful=True)
+
+    # -- commands ---------------------------------------------------------
+    @property
+    def holding(self) -> bool:
+        return self.mode == "lockstep" and 0 < self.episode_steps <= self.steps_in_episode
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            step, action = decode_command(msg.data)
+        except MalformedMessage as err:
+            self.rejected_commands += 1
+            self.get_logger().error(f"rejected command: {err}; keeping {self.command.tolist()}")
+            return
+        clipped = np.clip(action, -1.0, 1.0)
+        if not np.array_equal(clipped, action):
+            self.clipped_commands += 1
+            self.get_logger().warn(f"command {action.tolist()} clipped to {clipped.tolist()}")
+        self.commands_seen += 1
+        if self.mode == "realtime":
+            self.command = clipped
+            return
+        if step != self.step or self.holding:
+            return  # an answer to an older observation, or the episode is over: nothing to do
+        self.command = clipped
+        self._advance()
+
+    def _republish_until_commanded(self) -> None:
+        if self.commands_seen:
+            self._startup_timer.cancel()
+            return
+        self._publish(reward=0.0)
+
+    def _realtime_tick(self) -> None:
+        self._advance()
+
+    # -- stepping ---------------------------------------------------------
+    def _advance(self) -> None:
+        _, reward, _ = self.world.step(self.command)
+        self.step += 1
+        self.steps_in_episode += 1
+        self._publish(reward=reward)
+
+    def _on_reset(self, request, response):
+        self.world.reset()
+        self.step += 1
+        self.episode += 1
+        self.steps_in_episode = 0
+        self._publish(reward=0.0)
+        response.success = True
+        response.message = f"episode {self.episode} started at step {self.step}"
+        return response
+
+    def _publish(self, reward: float) -> None:
+        sec, nanosec = step_to_time(self.step, self.dt_ns)
+        t = stamp(sec, nanosec)
+        self.pub_clock.publish(Clock(clock=t))
+        r = Vector3Stamped()
+        r.header.stamp = t
+        r.vector.x, r.vector.y, r.vector.z = float(reward), float(self.episode), float(self.steps_in_episode)
+        self.pub_reward.publish(r)
+        readings = self.world.sensor_readings()
+        imu = Imu()
+        imu.header.stamp, imu.header.frame_id = t, "robot"
+        imu.orientation_covariance[0] = -1.0  # no orientation estimate
+        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = readings["accelerometer"]
+        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = readings["gyro"]
+        mag = MagneticField()
+        mag.header.stamp, mag.header.frame_id = t, "robot"
+        mag.magnetic_field.x, mag.magnetic_field.y, mag.magnetic_field.z = readings["magnetometer"]
+        vel = Vector3Stamped()
+        vel.header.stamp, vel.header.frame_id = t, "robot"
+        vel.vector.x, vel.vector.y, vel.vector.z = readings["velocimeter"]
+        compass = Vector3Stamped()
+        compass.header.stamp, compass.header.frame_id = t, "robot"
+        compass.vector.x, compass.vector.y = readings["compass"]
+        for pub, msg in ((self.pub_imu, imu), (self.pub_mag, mag), (self.pub_vel, vel), (self.pub_compass, compass)):
+            pub.publish(msg)
+
+
+def main(args=None) -> int:
+    return spin_main(lambda argv: SimBridge(), args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
