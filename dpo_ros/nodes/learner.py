@@ -43,6 +43,7 @@ from .run_store import RunStore, read_json, write_json
 from .wire import decode_transition, time_to_step
 
 BATCH_MODES = ("episodic", "continuous")
+MAX_STALE_EPISODES = 3
 
 
 class Learner(Node):
@@ -97,6 +98,7 @@ class Learner(Node):
         self.batch_started = time.monotonic()
         self.exit_code = 0
         self.finished = False
+        self.stale_episodes = 0
         self.create_timer(0.005, self._tick, callback_group=group, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"run {self.store.root}: iteration {self.iteration}/{self.config['iterations']}, "
                                f"policy version {self.version}, {len(self.batch)} episode(s) of this batch stored")
@@ -183,11 +185,18 @@ class Learner(Node):
         self._forget_before(start + self.steps)
         ran = sorted(set(record["versions"][record["versions"] >= 0].tolist()))
         if ran != [self.version]:
+            self.stale_episodes += 1
             self.get_logger().error(f"episode {episode} was run by policy version(s) {ran}, expected "
                                     f"{self.version}: not used, collecting another")
+            if self.stale_episodes >= MAX_STALE_EPISODES:
+                self.get_logger().fatal(f"{self.stale_episodes} episodes in a row ran another policy version "
+                                        "than the controller accepted: stopping (is a second learner running?)")
+                self.exit_code, self.finished = 1, True
+                return
             self._save_state()
             self._request_reset()
             return
+        self.stale_episodes = 0
         self.store.save_episode(self.iteration, episode, record)
         self.batch[episode] = record
         if self._batch_complete():
@@ -253,9 +262,11 @@ class Learner(Node):
         self.update_seconds = self.pending.result()
         self.pending = None
         self.proposed = self.agent.theta.copy()
+        if np.array_equal(self.proposed, self.theta_before):
+            self._record(accepted=False, reason="unchanged: the update kept θ, nothing to push")
+            return
         self.phase = "pushing"
-        request = GetParameters.Request(names=["theta"])
-        self.pending = self.get_client.call_async(request)
+        self.pending = self.get_client.call_async(GetParameters.Request(names=["theta"]))
         self.push_stage = "get"
 
     def _finish_push(self) -> None:
@@ -264,7 +275,8 @@ class Learner(Node):
         if self.push_stage == "get":
             current = np.asarray(result.values[0].double_array_value, float)
             if np.array_equal(current, self.proposed.ravel()):
-                self._record(accepted=True, reason="already in force (learner restarted after the push)")
+                # Only after a restart: the controller took this θ before the learner could record it.
+                self._record(accepted=True, reason="already accepted before the learner restarted")
                 return
             value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
                                    double_array_value=self.proposed.ravel().tolist())
@@ -276,9 +288,11 @@ class Learner(Node):
         self._record(accepted=outcome.successful, reason=outcome.reason)
 
     def _record(self, accepted: bool, reason: str) -> None:
+        """Store the iteration's outcome; a θ the controller did not take is undone in the learner too."""
+        changed = not np.array_equal(self.proposed, self.theta_before)
         if accepted:
             self.version += 1
-        else:
+        elif changed:
             self.agent.dpo.theta = self.theta_before  # the controller keeps the old θ: so does the learner
             self.get_logger().error(f"controller rejected θ of iteration {self.iteration}: {reason}")
         returns = self.setup.returns(self.current_rollout)
@@ -299,7 +313,7 @@ class Learner(Node):
         self.iteration += 1
         self.batch = {}
         self._save_state()
-        self._print_progress(h["return"][-1], accepted)
+        self._print_progress(h["return"][-1], "" if accepted else "  (unchanged)" if not changed else "  (rejected)")
         self.batch_started = time.monotonic()
         if self.iteration >= self.config["iterations"]:
             self.phase = "done"
@@ -327,12 +341,12 @@ class Learner(Node):
     def references(self) -> dict:
         return self._references.result()
 
-    def _print_progress(self, ret: float, accepted: bool) -> None:
+    def _print_progress(self, ret: float, note: str) -> None:
         refs = self.references
         recovery = (ret - refs["postfault_return"]) / (refs["prefault_return"] - refs["postfault_return"])
         print(f"iter {self.iteration:>4}/{self.config['iterations']}  return {ret:7.3f}  recovery {recovery:6.2f}  "
               f"update {self.update_seconds * 1000:7.1f} ms  θ version {self.version}"
-              f"{'' if accepted else '  (rejected)'}", flush=True)
+              f"{note}", flush=True)
 
 
 def main(args=None) -> int:

@@ -1,6 +1,6 @@
 """`ros2 run PKG EXE` without the ros2 CLI and without sourcing install/setup.bash.
 
-    .venv/bin/python tools/ros_run.py INSTALL_PREFIX PKG EXE [ARGS...]
+    .venv/bin/python -m dpo_ros.ros_run INSTALL_PREFIX PKG EXE [ARGS...]
 
 INSTALL_PREFIX is a colcon install base (isolated layout: INSTALL/PKG is the package prefix;
 merged layout (--merge-install): INSTALL itself). Like `ros2 run`, the executable is found

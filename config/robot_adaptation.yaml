@@ -1,0 +1,30 @@
+# ROS 2 parameters of the compass-fault adaptation, for
+#   ros2 run dpo_ros <node> --ros-args --params-file config/robot_adaptation.yaml
+# (python -m dpo_ros.bringup passes the same values from config/tasks/robot_adaptation.yaml.)
+sim_bridge:
+  ros__parameters:
+    seed: 0
+    mode: lockstep            # lockstep | realtime
+    realtime_factor: 1.0
+    episode_steps: 200        # lockstep: hold after this many steps until ~/reset (0: never)
+    frame_skip: 10
+    goal_radius: 0.3
+    goal_bonus: 1.0
+    placement_extent: 2.0
+    goal_min_distance: 0.4
+    compass_offset_deg: 20.0  # the fault; change it at run time with set_parameters
+controller:
+  ros__parameters:
+    use_sim_time: true
+    max_theta_step: 1.0       # largest |θ'_ij − θ_ij| one update may make
+    stale_timeout: 0.5        # wall seconds without sensor data before commanding zero
+    dt: 0.02                  # control step of the sim (frame_skip × 2 ms)
+    # theta: defaults to config/robot_factory_policy.yaml (2 × 9, row-major)
+learner:
+  ros__parameters:
+    use_sim_time: true
+    run_dir: runs/ros         # resumed if it holds an unfinished run
+    seed: 0
+    iterations: 100
+    batch_mode: episodic      # episodic | continuous
+    set: [""]                 # section.key=value overrides of config/tasks/robot_adaptation.yaml

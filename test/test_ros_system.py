@@ -1,0 +1,182 @@
+"""The three nodes end to end, launch-less: each test on its own ROS domain, nodes as processes."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from sensor_msgs.msg import Imu, MagneticField
+from std_msgs.msg import Float64MultiArray
+
+from dpo_ros.bringup import node_commands
+from dpo_ros.core import LinearPolicy
+from dpo_ros.experiments.config import resolve_config
+from dpo_ros.experiments.runner import run_seed
+from dpo_ros.experiments.setups import load_factory_theta
+from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS
+from dpo_ros.nodes.run_store import RunStore
+from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, stop
+
+SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1"]
+
+
+def offline_thetas(iterations, seed=0, sets=SMALL):
+    config = resolve_config("robot-adaptation", "dpo", sets)
+    config["iterations"] = iterations
+    return run_seed(config, seed)["thetas"]
+
+
+def test_lockstep_run_is_bit_identical_to_the_offline_runner_and_audits_clean(tmp_path):
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
+            "--domain-id", str(new_domain()), *[a for s in SMALL for a in ("--set", s)]]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=240, cwd=ROOT)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert "iter    3/3" in done.stdout and "0 mismatches, 0 random actions" in done.stdout
+    ros = json.loads((out / "thetas_seed0.json").read_text())
+    assert ros == offline_thetas(3)  # every θ of the sequence, bit for bit
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["audit"]["commands_checked"] == 3 * 2 * 40 and summary["audit"]["mismatches"] == 0
+    assert summary["summary"]["random_actions"] == 0 and "recovery" in summary["summary"]
+    assert (out / "figure.png").stat().st_size > 0
+    audit = subprocess.run([sys.executable, "-m", "dpo_ros.audit", str(out)], capture_output=True, text=True)
+    assert audit.returncode == 0 and "0 mismatches, 0 actions drawn at random" in audit.stdout
+
+
+def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
+    out, domain = tmp_path / "run", new_domain()
+    config = resolve_config("robot-adaptation", "dpo", SMALL)
+    config.update(iterations=3, seed=0)
+    RunStore(out).save_config(config)
+    commands = node_commands(config, out, "lockstep", 1.0)
+    env = ros_env(domain)
+    logs = {name: open(tmp_path / f"{name}.log", "ab") for name in commands}
+    procs = {name: subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
+             for name in commands}
+    try:
+        # Kill the learner in the middle of the second batch: one of its episodes stored, one not yet.
+        deadline = time.monotonic() + 120
+        while not list((out / "batches" / "0001").glob("episode_*.npz")):
+            assert time.monotonic() < deadline and procs["learner"].poll() is None, "learner did not get going"
+            time.sleep(0.02)
+        procs["learner"].send_signal(signal.SIGKILL)
+        procs["learner"].wait()
+        procs["learner"] = subprocess.Popen(commands["learner"], env=env, stdout=logs["learner"],
+                                            stderr=subprocess.STDOUT)
+        assert procs["learner"].wait(180) == 0
+    finally:
+        stop(*procs.values())
+    resumed = json.loads((out / "thetas_seed0.json").read_text())
+    assert resumed == offline_thetas(3)
+    # each batch stored exactly its two episodes, numbered in order
+    stored = [(it, ep) for it, ep, _ in RunStore(out).all_episodes()]
+    assert stored == [(0, 0), (0, 1), (1, 2), (1, 3), (2, 4), (2, 5)]
+
+
+def set_theta(node, spin_until, values):
+    client = node.create_client(SetParameters, "/controller/set_parameters")
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=list(values))
+    return call(node, spin_until, client, SetParameters.Request(parameters=[Parameter(name="theta", value=value)]))
+
+
+def get_theta(node, spin_until):
+    client = node.create_client(GetParameters, "/controller/get_parameters")
+    return np.asarray(call(node, spin_until, client, GetParameters.Request(names=["theta"])).values[0]
+                      .double_array_value)
+
+
+@pytest.fixture
+def controller(tmp_path):
+    domain = new_domain()
+    proc = start("dpo_ros.nodes.controller", {"max_theta_step": 0.5}, domain, tmp_path / "controller.log")
+    yield domain
+    stop(proc)
+
+
+def test_controller_rejects_bad_theta_and_changes_nothing(controller):
+    factory = load_factory_theta().ravel()
+    with probe_node(controller) as (node, spin_until):
+        before = get_theta(node, spin_until)
+        np.testing.assert_array_equal(before, factory)
+        bad = {"nan": np.where(np.arange(18) == 3, np.nan, factory), "length": factory[:17],
+               "step": factory + np.where(np.arange(18) == 0, 0.6, 0.0)}
+        reasons = {}
+        for name, values in bad.items():
+            result = set_theta(node, spin_until, values).results[0]
+            assert not result.successful
+            reasons[name] = result.reason
+        assert "NaN or Inf" in reasons["nan"] and "18 values" in reasons["length"]
+        assert "exceeds max_theta_step" in reasons["step"]
+        np.testing.assert_array_equal(get_theta(node, spin_until), before)
+        good = set_theta(node, spin_until, factory + 0.25).results[0]
+        assert good.successful
+        np.testing.assert_array_equal(get_theta(node, spin_until), factory + 0.25)
+
+
+def publish_sensors(node, pubs, step, gyro_z=0.1):
+    t_ns = step * 20_000_000
+    stamp = node.get_clock().now().to_msg()
+    stamp.sec, stamp.nanosec = t_ns // 10**9, t_ns % 10**9
+    imu = Imu()
+    imu.header.stamp = stamp
+    imu.linear_acceleration.x, imu.angular_velocity.z = 0.2, gyro_z
+    mag = MagneticField()
+    mag.header.stamp = stamp
+    mag.magnetic_field.x = 0.3
+    vel, compass = Vector3Stamped(), Vector3Stamped()
+    vel.header.stamp = compass.header.stamp = stamp
+    vel.vector.x = 0.5
+    compass.vector.x, compass.vector.y = 0.6, 0.8
+    for pub, msg in zip(pubs, (imu, mag, vel, compass)):
+        pub.publish(msg)
+    return np.array([0.2, 0.0, 0.6, 0.8, gyro_z, 0.3, 0.0, 0.5, 0.0])
+
+
+def test_controller_stops_on_nan_sensor_data_and_resumes(controller):
+    with probe_node(controller) as (node, spin_until):
+        commands, transitions = {}, {}
+        node.create_subscription(Float64MultiArray, "cmd", lambda m: commands.setdefault(int(m.data[0]), m.data[1:]),
+                                 STREAM_QOS)
+        node.create_subscription(Float64MultiArray, "transitions",
+                                 lambda m: transitions.setdefault(int(m.data[0]), list(m.data)), HISTORY_QOS)
+        pubs = [node.create_publisher(t, n, STREAM_QOS) for t, n in
+                ((Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
+                 (Vector3Stamped, "goal_compass"))]
+        assert spin_until(lambda: all(p.get_subscription_count() for p in pubs))
+        publish_sensors(node, pubs, 5, gyro_z=float("nan"))
+        assert spin_until(lambda: 5 in commands)
+        assert list(commands[5]) == [0.0, 0.0]
+        obs = publish_sensors(node, pubs, 6)
+        assert spin_until(lambda: 6 in commands and 6 in transitions)
+        expected = LinearPolicy(9, [-1, -1], [1, 1]).act(load_factory_theta(), obs[None])[0]
+        np.testing.assert_array_equal(commands[6], expected)
+        assert 5 not in transitions  # a safety stop is not a policy action
+
+
+def test_sim_bridge_rejects_malformed_commands_and_clips_out_of_range(tmp_path):
+    domain, log = new_domain(), tmp_path / "sim.log"
+    proc = start("sim_bridge.node", {"seed": 0, "mode": "lockstep"}, domain, log)
+    try:
+        with probe_node(domain) as (node, spin_until):
+            rewards = {}
+            node.create_subscription(Vector3Stamped, "reward",
+                                     lambda m: rewards.setdefault(m.header.stamp.nanosec // 20_000_000, m), HISTORY_QOS)
+            cmd = node.create_publisher(Float64MultiArray, "cmd", STREAM_QOS)
+            assert spin_until(lambda: 0 in rewards and cmd.get_subscription_count() > 0)
+            for bad in ([0.0, 0.5], [0.0, float("nan"), 0.0], [0.0, 0.1, float("inf")], [0.5, 0.1, 0.1]):
+                cmd.publish(Float64MultiArray(data=bad))
+            assert not spin_until(lambda: 1 in rewards, timeout=1.5)  # nothing advanced
+            cmd.publish(Float64MultiArray(data=[0.0, 3.0, -0.5]))  # forward out of range: clipped, applied
+            assert spin_until(lambda: 1 in rewards)
+    finally:
+        stop(proc)
+    text = log.read_text()
+    assert text.count("rejected command") == 4
+    assert "must have 3 values" in text and "NaN or Inf" in text and "whole number" in text
+    assert "clipped to [1.0, -0.5]" in text

@@ -1,0 +1,130 @@
+"""Pure parts of the ROS nodes: wire formats, θ validation, stamp matching, episode assembly, run store."""
+import numpy as np
+import pytest
+
+from dpo_ros.nodes.episode_assembly import assemble, episode_start, rollout_arrays
+from dpo_ros.nodes.observation_assembler import ObservationAssembler, observation_or_none
+from dpo_ros.nodes.run_store import RunStore
+from dpo_ros.nodes.theta_validation import validate_theta
+from dpo_ros.nodes.wire import (MalformedMessage, decode_command, decode_transition, encode_command,
+                                encode_transition, step_to_time, time_to_step)
+from sim_bridge.world import World, observation_from_sensors
+
+CURRENT = np.arange(18, dtype=float).reshape(2, 9)
+
+
+def test_valid_theta_is_accepted_in_the_current_shape():
+    theta, reason = validate_theta((CURRENT + 0.5).ravel().tolist(), CURRENT, max_step=0.5)
+    assert reason == "" and theta.shape == (2, 9)
+    np.testing.assert_array_equal(theta, CURRENT + 0.5)
+
+
+@pytest.mark.parametrize("values, message", [
+    ([0.0] * 17, "must have 18 values"),
+    ([float("nan")] + [0.0] * 17, "NaN or Inf at indices [0]"),
+    ((CURRENT + 0.6).ravel().tolist(), "exceeds max_theta_step"),
+])
+def test_bad_theta_is_rejected_with_a_reason(values, message):
+    theta, reason = validate_theta(values, CURRENT, max_step=0.5)
+    assert theta is None and message in reason
+
+
+def test_inf_theta_is_rejected():
+    values = CURRENT.ravel().tolist()
+    values[5] = float("inf")
+    assert validate_theta(values, CURRENT, 10.0)[0] is None
+
+
+def test_command_round_trip_and_malformed_commands():
+    step, action = decode_command(encode_command(41, np.array([0.25, -1.0])))
+    assert step == 41 and action.tolist() == [0.25, -1.0]
+    for bad in ([1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [1.0, float("nan"), 0.0], [1.5, 0.0, 0.0], [-1.0, 0.0, 0.0]):
+        with pytest.raises(MalformedMessage):
+            decode_command(bad)
+
+
+def test_transition_round_trip_is_exact():
+    obs, act = np.random.default_rng(1).normal(size=9), np.array([0.1, -0.7])
+    step, version, obs2, act2 = decode_transition(encode_transition(123456, 7, obs, act))
+    assert (step, version) == (123456, 7)
+    np.testing.assert_array_equal(obs2, obs)
+    np.testing.assert_array_equal(act2, act)
+
+
+def test_stamps_map_to_control_steps_exactly():
+    dt = 20_000_000
+    for step in (0, 1, 49, 50, 123_456_789):
+        assert time_to_step(*step_to_time(step, dt), dt) == step
+    with pytest.raises(MalformedMessage):
+        time_to_step(0, 10_000_001, dt)
+
+
+def readings_of(world):
+    r = world.sensor_readings()
+    return {"imu": {"accelerometer": r["accelerometer"], "gyro": r["gyro"]},
+            "magnetic_field": {"magnetometer": r["magnetometer"]}, "velocity": {"velocimeter": r["velocimeter"]},
+            "goal_compass": {"compass": r["compass"]}}
+
+
+def test_assembler_joins_by_exact_stamp_in_any_order():
+    world = World(seed=3)
+    world.reset()
+    first = readings_of(world)
+    world.step([1.0, 0.5])
+    second = readings_of(world)
+    asm = ObservationAssembler()
+    # interleaved: step 2's messages arrive between step 1's
+    assert asm.add("imu", 1, first["imu"]) is None
+    assert asm.add("imu", 2, second["imu"]) is None
+    assert asm.add("magnetic_field", 2, second["magnetic_field"]) is None
+    assert asm.add("velocity", 1, first["velocity"]) is None
+    assert asm.add("magnetic_field", 1, first["magnetic_field"]) is None
+    stamp, readings = asm.add("goal_compass", 1, first["goal_compass"])
+    assert stamp == 1
+    expected = observation_from_sensors({k: v for d in first.values() for k, v in d.items()})
+    np.testing.assert_array_equal(observation_or_none(readings)[0], expected)
+    assert asm.add("velocity", 2, second["velocity"]) is None
+    assert asm.add("goal_compass", 2, second["goal_compass"])[0] == 2
+    # a late message of an older stamp is dropped, not completed
+    assert asm.add("imu", 1, first["imu"]) is None and not asm.pending
+
+
+def test_nan_reading_gives_no_observation_and_a_reason():
+    world = World(seed=3)
+    world.reset()
+    r = world.sensor_readings()
+    r["gyro"] = np.array([0.0, 0.0, np.nan])
+    obs, reason = observation_or_none(r)
+    assert obs is None and "finite" in reason
+
+
+def test_episode_assembly_pairs_rewards_and_next_observations():
+    obs = {k: np.full(9, float(k)) for k in range(10, 14)}
+    transitions = {k: (3, obs[k], np.array([k / 100, 0.0])) for k in range(10, 14)}
+    rewards = {10: (0.0, 4, 0), 11: (0.5, 4, 1), 12: (0.25, 4, 2), 13: (1.0, 4, 3)}
+    assert episode_start(rewards, 4) == 10 and episode_start(rewards, 5) is None
+    record = assemble(transitions, rewards, 10, 3)
+    assert record["rewards"].tolist() == [0.5, 0.25, 1.0]
+    np.testing.assert_array_equal(record["next_observations"][:, 0], [11, 12, 13])
+    assert record["alive"].all() and record["versions"].tolist() == [3, 3, 3]
+    assert assemble(transitions, rewards, 10, 4) is None  # reward of the 4th step not in yet
+    del transitions[12]  # the controller stopped the robot at step 12: steps 11 and 12 are not learnable
+    record = assemble(transitions, rewards, 10, 3)
+    assert record["alive"].tolist() == [True, False, False]
+    arrays = rollout_arrays([record])
+    assert np.isfinite(arrays["states"]).all() and arrays["alive"].shape == (1, 3)
+
+
+def test_run_store_round_trips_and_writes_atomically(tmp_path):
+    store = RunStore(tmp_path)
+    record = {"steps": np.arange(3), "versions": np.zeros(3, np.int64), "observations": np.ones((3, 9)),
+              "actions": np.zeros((3, 2)), "rewards": np.ones(3), "next_observations": np.ones((3, 9)),
+              "alive": np.ones(3, bool)}
+    store.save_episode(0, 7, record)
+    store.save_state({"iteration": 0})
+    loaded = store.episodes(0)[7]
+    for key, value in record.items():
+        np.testing.assert_array_equal(loaded[key], value)
+    assert not list(tmp_path.rglob(".*.tmp"))
+    with pytest.raises(ValueError, match="lacks"):
+        store.save_episode(0, 8, {"steps": np.arange(3)})
