@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from dpo_ros.nodes.episode_assembly import assemble, episode_start, rollout_arrays
+from dpo_ros.nodes.episode_assembly import assemble, rollout_arrays
 from dpo_ros.nodes.observation_assembler import ObservationAssembler, observation_or_none
 from dpo_ros.nodes.run_store import RunStore
 from dpo_ros.nodes.theta_validation import validate_theta
@@ -102,7 +102,6 @@ def test_episode_assembly_pairs_rewards_and_next_observations():
     obs = {k: np.full(9, float(k)) for k in range(10, 14)}
     transitions = {k: (3, obs[k], np.array([k / 100, 0.0])) for k in range(10, 14)}
     rewards = {10: (0.0, 4, 0), 11: (0.5, 4, 1), 12: (0.25, 4, 2), 13: (1.0, 4, 3)}
-    assert episode_start(rewards, 4) == 10 and episode_start(rewards, 5) is None
     record = assemble(transitions, rewards, 10, 3)
     assert record["rewards"].tolist() == [0.5, 0.25, 1.0]
     np.testing.assert_array_equal(record["next_observations"][:, 0], [11, 12, 13])

@@ -23,7 +23,13 @@ def _world(args) -> None:
           f"World/bare time ratio {r['overhead_ratio']:.2f}, {r['overhead_us_per_step']:.1f} µs extra per step")
 
 
-BENCHES = {"update": _update, "world": _world}
+def _ros(args) -> None:
+    from . import ros_system
+
+    ros_system.run(args.domain_id)
+
+
+BENCHES = {"update": _update, "world": _world, "ros": _ros}
 
 
 def main(argv=None) -> int:
@@ -34,6 +40,8 @@ def main(argv=None) -> int:
     update.add_argument("--repeats", type=int, default=7)
     world = sub.add_parser("world", help="World.step against bare mujoco.mj_step")
     world.add_argument("--steps", type=int, default=20_000)
+    ros = sub.add_parser("ros", help="lockstep steps/s vs a bare ping-pong, realtime latency")
+    ros.add_argument("--domain-id", type=int, default=90)
     args = parser.parse_args(argv)
     if args.what is not None:
         BENCHES[args.what](args)

@@ -15,18 +15,10 @@ import numpy as np
 from .wire import ACT_DIM, OBS_DIM
 
 
-def episode_start(rewards: dict, episode: int) -> Optional[int]:
-    """Control step at which the sim started ``episode`` (its z = 0 reward message), if seen."""
-    for step, (_, ep, z) in rewards.items():
-        if ep == episode and z == 0:
-            return step
-    return None
-
-
 def assemble(transitions: dict, rewards: dict, first_step: int, n_steps: int) -> Optional[dict]:
     """Record of steps first_step … first_step+n_steps−1, or None while any reward is still missing."""
     steps = np.arange(first_step, first_step + n_steps)
-    if any(int(k) + 1 not in rewards for k in steps):
+    if first_step + n_steps not in rewards or any(int(k) + 1 not in rewards for k in steps):
         return None
     if int(steps[-1]) + 1 not in transitions:
         return None  # the final observation has not arrived yet

@@ -36,7 +36,7 @@ from ..experiments.agents import DPOAgent
 from ..experiments.config import resolve_config
 from ..experiments.setups import robot_references, task_setup
 from ..tasks.rollout import Rollout
-from .episode_assembly import assemble, episode_start, rollout_arrays
+from .episode_assembly import assemble, rollout_arrays
 from .finish import finish_run
 from .ros_common import HISTORY_QOS, LATCHED_QOS, spin_main, stamp_ns
 from .run_store import RunStore, read_json, write_json
@@ -78,6 +78,8 @@ class Learner(Node):
 
         self.transitions: dict[int, tuple] = {}
         self.rewards: dict[int, tuple] = {}
+        self.starts: dict[int, int] = {}  # episode -> control step of its first observation
+        self.fresh = True  # data arrived since the last look
         self.versions = self.store.load_versions()
         group = MutuallyExclusiveCallbackGroup()
         self.create_subscription(Float64MultiArray, "transitions", self._on_transition, HISTORY_QOS,
@@ -139,10 +141,14 @@ class Learner(Node):
     def _on_transition(self, msg: Float64MultiArray) -> None:
         step, version, obs, action = decode_transition(msg.data)
         self.transitions[step] = (version, obs, action)
+        self.fresh = True
 
     def _on_reward(self, msg: Vector3Stamped) -> None:
         step = time_to_step(msg.header.stamp.sec, msg.header.stamp.nanosec, self.dt_ns)
         self.rewards[step] = (msg.vector.x, int(msg.vector.y), int(msg.vector.z))
+        if msg.vector.z == 0:
+            self.starts[int(msg.vector.y)] = step
+        self.fresh = True
 
     def _on_policy_update(self, msg: Float64MultiArray) -> None:
         version = int(msg.data[0])
@@ -173,8 +179,11 @@ class Learner(Node):
         if self.mode == "continuous":
             self._collect_window()
             return
+        if not self.fresh:
+            return
+        self.fresh = False
         episode = self.next_episode
-        start = episode_start(self.rewards, episode)
+        start = self.starts.get(episode)
         if start is None:
             self._reset_if_holding(episode)
             return
@@ -233,7 +242,8 @@ class Learner(Node):
 
     def _request_reset(self) -> None:
         if not self.reset_client.service_is_ready():
-            return  # tried again on the next tick
+            self.fresh = True  # look again on the next tick
+            return
         self.phase = "resetting"
         self.pending = self.reset_client.call_async(Trigger.Request())
 
