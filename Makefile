@@ -18,8 +18,10 @@ $(STAMP): requirements.txt requirements-test.txt requirements-ros.txt setup.py p
 test: setup
 	$(PY) -m pytest -q test
 
+DEMO_DIR ?= runs/demo-$(shell date +%Y%m%d-%H%M%S)
+
 demo: setup
-	$(PY) -m dpo_ros.experiments demo
+	$(PY) -m dpo_ros.bringup robot-adaptation --out $(DEMO_DIR)
 
 bench: setup
 	$(PY) -m dpo_ros.bench

@@ -77,6 +77,10 @@ def run(args) -> int:
         config = build_config(args)
         store.save_config(config)
     else:
+        state = store.load_state() or {}
+        if state.get("iteration", 0) >= config["iterations"] and (out / "summary.json").exists():
+            print(f"{out} holds a finished run; nothing to do", flush=True)
+            return _report(out, 0.0)
         print(f"resuming the run in {out} (its stored config wins over the command line)", flush=True)
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
@@ -108,12 +112,17 @@ def run(args) -> int:
     finally:
         stop(processes)
     if code == 0 and (out / "summary.json").exists():
-        summary = json.loads((out / "summary.json").read_text())
-        s, audit = summary["summary"], summary["audit"]
-        print(f"done in {time.monotonic() - started:.0f} s: final return {s['return_final']:.3f}, recovery "
-              f"{s['recovery']:.2f}; audit: {audit['commands_checked']} commands, {audit['mismatches']} mismatches, "
-              f"{audit['random_actions']} random actions; {out / 'summary.json'}, {out / 'figure.png'}", flush=True)
+        return _report(out, time.monotonic() - started)
     return code
+
+
+def _report(out: Path, seconds: float) -> int:
+    summary = json.loads((out / "summary.json").read_text())
+    s, audit = summary["summary"], summary["audit"]
+    print(f"done in {seconds:.0f} s: final return {s['return_final']:.3f}, recovery {s['recovery']:.2f}; audit: "
+          f"{audit['commands_checked']} commands, {audit['mismatches']} mismatches, {audit['random_actions']} random "
+          f"actions; results in {out}: summary.json, audit.json, figure.png", flush=True)
+    return 0 if audit["random_actions"] == 0 else 1
 
 
 def main(argv=None) -> int:

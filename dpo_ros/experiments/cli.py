@@ -1,4 +1,4 @@
-"""Command line: ``python -m dpo_ros.experiments run|plot|demo`` (also ``dpo-experiment``)."""
+"""Command line: ``python -m dpo_ros.experiments run|plot|table|factory`` (also ``dpo-experiment``)."""
 from __future__ import annotations
 
 import argparse
@@ -59,20 +59,6 @@ def _factory(args) -> int:
     return 0
 
 
-def _demo(args) -> int:
-    """Minigolf side by side: DPO against REINFORCE (short, so a fresh machine sees a result quickly)."""
-    root = Path(args.out)
-    dirs = []
-    for algo in ("dpo", "reinforce"):
-        config = resolve_config("minigolf", algo, [])
-        config["iterations"] = args.iterations
-        run_experiment(config, list(range(args.seeds)), root / algo)
-        dirs.append(root / algo)
-    figure = plot_learning_figure(dirs, root / "minigolf.png")
-    print(f"results: {root}/*/summary.json, figure: {figure}")
-    return 0
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dpo-experiment", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -103,11 +89,6 @@ def build_parser() -> argparse.ArgumentParser:
     factory.add_argument("--out", default=None, help="default: config/robot_factory_policy.yaml")
     factory.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE")
     factory.set_defaults(func=_factory)
-    demo = sub.add_parser("demo", help="the main job (see README)")
-    demo.add_argument("--out", default="runs/demo")
-    demo.add_argument("--seeds", type=int, default=2)
-    demo.add_argument("--iterations", type=int, default=100)
-    demo.set_defaults(func=_demo)
     return parser
 
 
