@@ -180,3 +180,33 @@ def test_sim_bridge_rejects_malformed_commands_and_clips_out_of_range(tmp_path):
     assert text.count("rejected command") == 4
     assert "must have 3 values" in text and "NaN or Inf" in text and "whole number" in text
     assert "clipped to [1.0, -0.5]" in text
+
+
+def test_compass_fault_can_be_injected_at_run_time(tmp_path):
+    from sim_bridge.world import World
+
+    domain = new_domain()
+    proc = start("sim_bridge.node", {"seed": 4, "mode": "lockstep"}, domain, tmp_path / "sim.log")
+    try:
+        with probe_node(domain) as (node, spin_until):
+            compass = {}
+            node.create_subscription(Vector3Stamped, "goal_compass",
+                                     lambda m: compass.setdefault(m.header.stamp.nanosec // 20_000_000,
+                                                                  (m.vector.x, m.vector.y)), STREAM_QOS)
+            cmd = node.create_publisher(Float64MultiArray, "cmd", STREAM_QOS)
+            assert spin_until(lambda: 0 in compass and cmd.get_subscription_count() > 0)
+            client = node.create_client(SetParameters, "/sim_bridge/set_parameters")
+            value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=35.0)
+            result = call(node, spin_until, client,
+                          SetParameters.Request(parameters=[Parameter(name="compass_offset_deg", value=value)]))
+            assert result.results[0].successful
+            cmd.publish(Float64MultiArray(data=[0.0, 0.5, 0.2]))
+            assert spin_until(lambda: 1 in compass)
+    finally:
+        stop(proc)
+    world = World(seed=4)
+    world.reset()
+    assert compass[0] == tuple(world.sensor_readings()["compass"])
+    world.compass_offset_deg = 35.0
+    world.step([0.5, 0.2])
+    assert compass[1] == tuple(world.sensor_readings()["compass"])  # the same fault, bit for bit
