@@ -21,7 +21,13 @@ def _run(args) -> int:
 
 def _plot(args) -> int:
     out = Path(args.output) if args.output else Path(args.dirs[0]) / "figure.png"
-    print(plot_learning_figure([Path(d) for d in args.dirs], out))
+    references = {}
+    for text in args.reference or []:
+        name, _, value = text.rpartition("=")
+        if not name:
+            raise ValueError(f"--reference takes NAME=VALUE, got {text!r}")
+        references[name] = (float(value), "-.", "0.4")
+    print(plot_learning_figure([Path(d) for d in args.dirs], out, references=references))
     if args.visitation:
         print(plot_visitation(Path(args.dirs[0]), out.with_name(out.stem + "_visitation.png")))
     return 0
@@ -77,6 +83,8 @@ def build_parser() -> argparse.ArgumentParser:
     plot = sub.add_parser("plot", help="learning curves of one or more run directories")
     plot.add_argument("dirs", nargs="+")
     plot.add_argument("--output", "-o", default=None)
+    plot.add_argument("--reference", action="append", metavar="NAME=VALUE",
+                      help="a horizontal reference line on the return panel (e.g. an optimal return)")
     plot.add_argument("--visitation", action="store_true",
                       help="also the visited-cell heat map of the first directory (Figures 6.4–6.7)")
     plot.set_defaults(func=_plot)
