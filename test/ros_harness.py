@@ -14,8 +14,9 @@ _domains = itertools.count()
 
 
 def new_domain() -> int:
-    """A domain id no other test of this run (or a parallel run) shares."""
-    return 110 + (os.getpid() * 7 + next(_domains)) % 100
+    """A fresh domain id per call, in 84…101: clear of the smoke test's and ping-pong's ids, and inside the
+    range whose Fast DDS ports stay below Linux's ephemeral ports."""
+    return 84 + (os.getpid() * 7 + next(_domains)) % 18
 
 
 def ros_env(domain: int) -> dict:

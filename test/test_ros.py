@@ -1,27 +1,23 @@
 """ROS 2 Jazzy from pip wheels: two-process checks (loopback only, private domain ids)."""
-import importlib.util
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HAVE_RCLPY = importlib.util.find_spec("rclpy") is not None
-needs_ros = pytest.mark.skipif(not HAVE_RCLPY, reason="requirements-ros.txt not installed")
 
 
 def test_package_xml_parses_with_catkin_pkg():
     # colcon-ros silently treats an unparsable manifest (e.g. a bad maintainer email) as a
     # plain Python package: no ament_prefix_path hook, so the ament index misses it.
-    catkin_pkg = pytest.importorskip("catkin_pkg.package")
-    pkg = catkin_pkg.parse_package(str(ROOT / "package.xml"))
+    from catkin_pkg.package import parse_package
+
+    pkg = parse_package(str(ROOT / "package.xml"))
     assert pkg.name == "dpo_ros"
     assert any(e.tagname == "build_type" and e.content == "ament_python" for e in pkg.exports)
 
 
-@needs_ros
 def test_pingpong_between_two_processes():
     from dpo_ros.bench.ros_pingpong import measure_pingpong
 
@@ -29,7 +25,6 @@ def test_pingpong_between_two_processes():
     assert rate > 10.0
 
 
-@needs_ros
 def test_two_process_smoke_suite():
     # pub/sub of the project's message types, Trigger, SetParameters(+Atomically) with a
     # rejecting callback, latched topic, use_sim_time from /clock, domain isolation.
