@@ -26,7 +26,6 @@ from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
@@ -81,17 +80,14 @@ class Learner(Node):
         self.starts: dict[int, int] = {}  # episode -> control step of its first observation
         self.fresh = True  # data arrived since the last look
         self.versions = self.store.load_versions()
-        group = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(Float64MultiArray, "transitions", self._on_transition, HISTORY_QOS,
-                                 callback_group=group)
-        self.create_subscription(Vector3Stamped, "reward", self._on_reward, HISTORY_QOS, callback_group=group)
-        self.create_subscription(Float64MultiArray, "policy_updates", self._on_policy_update, LATCHED_QOS,
-                                 callback_group=group)
-        clients = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(Float64MultiArray, "transitions", self._on_transition, HISTORY_QOS)
+        self.create_subscription(Vector3Stamped, "reward", self._on_reward, HISTORY_QOS)
+        self.create_subscription(Float64MultiArray, "policy_updates", self._on_policy_update, LATCHED_QOS)
         sim, controller = value("sim_node"), value("controller_node")
-        self.reset_client = self.create_client(Trigger, f"/{sim}/reset", callback_group=clients)
-        self.set_client = self.create_client(SetParameters, f"/{controller}/set_parameters", callback_group=clients)
-        self.get_client = self.create_client(GetParameters, f"/{controller}/get_parameters", callback_group=clients)
+        # Service calls are asynchronous and polled by the tick: the single-threaded executor never blocks.
+        self.reset_client = self.create_client(Trigger, f"/{sim}/reset")
+        self.set_client = self.create_client(SetParameters, f"/{controller}/set_parameters")
+        self.get_client = self.create_client(GetParameters, f"/{controller}/get_parameters")
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dpo_update")
         self._references = self.pool.submit(self._load_references)  # offline sim runs, off the executor
         self.pending = None  # the outstanding future of a reset, update or parameter call
@@ -101,7 +97,7 @@ class Learner(Node):
         self.exit_code = 0
         self.finished = False
         self.stale_episodes = 0
-        self.create_timer(0.005, self._tick, callback_group=group, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(0.005, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"run {self.store.root}: iteration {self.iteration}/{self.config['iterations']}, "
                                f"policy version {self.version}, {len(self.batch)} episode(s) of this batch stored")
 
@@ -365,7 +361,7 @@ def main(args=None) -> int:
         parser.add_argument("--run-dir", help="run directory (same as the run_dir parameter)")
         return Learner(parser.parse_args(argv[1:]))
 
-    return spin_main(make, args, threads=2)
+    return spin_main(make, args)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ from typing import Callable
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 # Sensors and commands: reliable, in order; a lost step would stall lockstep.
@@ -32,7 +32,7 @@ def as_vector(msg_vector) -> np.ndarray:
     return np.array([msg_vector.x, msg_vector.y, msg_vector.z], dtype=np.float64)
 
 
-def spin_main(make_node: Callable[[list], object], args=None, threads: int = 1) -> int:
+def spin_main(make_node: Callable[[list], object], args=None) -> int:
     """init → node → spin → clean shutdown on completion, Ctrl-C (SIGINT) or SIGTERM.
 
     A node ends its own run by setting ``finished = True`` (and ``exit_code``).
@@ -40,7 +40,7 @@ def spin_main(make_node: Callable[[list], object], args=None, threads: int = 1) 
     argv = sys.argv if args is None else args
     rclpy.init(args=argv)
     node = None
-    executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+    executor = SingleThreadedExecutor()
     code = 0
     try:
         node = make_node(rclpy.utilities.remove_ros_args(argv))
