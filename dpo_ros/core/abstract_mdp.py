@@ -1,7 +1,7 @@
 """The estimated δ-MDP: visited cells, one abstract action per real sample, sparse successors."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
@@ -47,6 +47,7 @@ class AbstractMDP:
     prob_high: np.ndarray  # (T,) equal to prob_low for point models
     interval: bool
     n_fictitious: int
+    diagnostics: dict = field(default_factory=dict)  # estimator-specific report (e.g. the MLE's)
 
     @property
     def n_cells(self) -> int:
@@ -86,6 +87,10 @@ class CellIndex:
         pos_clipped = np.minimum(pos, self.n_cells - 1)
         known = self.cell_ids[pos_clipped] == flat_ids
         return np.where(known, pos_clipped, self.n_cells + 1)
+
+    def outcome_ids(self, states: np.ndarray, terminal: np.ndarray) -> np.ndarray:
+        """Flat grid ids of successors, visited or not, with ``grid.n_cells`` for terminal ones."""
+        return np.where(terminal, self.grid.n_cells, self.grid.cells(states))
 
     def columns(self, states: np.ndarray, terminal: np.ndarray) -> np.ndarray:
         cols = self.columns_of_ids(self.grid.cells(states))

@@ -30,25 +30,37 @@ def linear_next(a_matrix: np.ndarray) -> FictitiousNext:
     return next_state
 
 
+def estimate_a_matrix(batch: Batch) -> np.ndarray:
+    """Least-squares A of s' ≈ A s + B a + c over the batch (the A block of the regression on [s, a, 1])."""
+    n, dim = batch.states.shape
+    design = np.hstack([batch.states, batch.actions, np.ones((n, 1))])
+    coef, *_ = np.linalg.lstsq(design, batch.next_states, rcond=None)
+    return coef[:dim].T
+
+
 def successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, next_state: FictitiousNext,
-                     chunk_pairs: int = DEFAULT_CHUNK_PAIRS):
+                     chunk_pairs: int = DEFAULT_CHUNK_PAIRS, by_grid_cell: bool = False):
     """Counts of fictitious successors per abstract action, plus summed fictitious rewards.
 
     Returns (index, rows, cols, counts, reward_sum, n_fictitious); reward_sum is
-    None when the task has no reward function.
+    None when the task has no reward function. ``cols`` are successor columns
+    of the δ-MDP, or with ``by_grid_cell`` flat grid ids (``grid.n_cells`` for
+    terminal), which keep apart the unvisited cells the δ-MDP lumps together.
     """
     index = CellIndex(batch, grid)
     n = len(batch)
     rows, cols, counts = [], [], []
     reward_sum = np.zeros(n) if task.reward_fn is not None else None
     rank_to_sample = np.empty(n, np.int64)
+    n_cols = grid.n_cells + 1 if by_grid_cell else index.n_cells + 2
     n_fictitious = 0
     for chunk in same_cell_pairs(index.sample_cell, index.sample_cell, chunk_pairs=chunk_pairs):
         i, j = chunk.left, chunk.right
         ns = next_state(batch, i, j)
-        succ = index.columns(ns, fictitious_terminal(task, batch, j, ns))
+        terminal = fictitious_terminal(task, batch, j, ns)
+        succ = index.outcome_ids(ns, terminal) if by_grid_cell else index.columns(ns, terminal)
         rank_to_sample[chunk.right_rank] = j
-        r, c, k = count_pairs(chunk.right_rank, succ, index.n_cells + 2)
+        r, c, k = count_pairs(chunk.right_rank, succ, n_cols)
         rows.append(rank_to_sample[r]), cols.append(c), counts.append(k)
         if reward_sum is not None:
             reward_sum += np.bincount(j, weights=task.reward_fn(batch.states[i], batch.actions[j], ns), minlength=n)
