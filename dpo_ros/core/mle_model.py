@@ -14,34 +14,46 @@ variation of N(μ, σ_d) and N(μ + B_d Δa, σ_d) by |B_d Δa| / (2σ_d) (A.3�
 and a cell probability moves by at most twice the total variation (eq. 4.28).
 
 Formulation decisions:
-- Successor variables: each row of cell X gets a variable for every grid cell
-  some action of X reached (the union support U_X), not only for its own
-  observed cells: the marginal constraints tie an action to bins only other
-  actions reached, so those entries must be free. Cells no sample of X reached
-  get no variable: the likelihood never asks for them, and the thesis program
-  (A.1) likewise ranges over the cells seen in the data. Unvisited cells keep
-  their own grid coordinates here (their bins matter) and are only merged into
-  the δ-MDP's "unknown" column afterwards. Rows sum to one over U_X, which
-  includes those unknown cells. Terminal successors have no bin in either
-  dimension, so the per-dimension bound does not cover them: a batch with
-  terminal transitions is refused.
+- Support: the row of an action of X ranges over the box of grid cells whose
+  every coordinate is a bin some sample of X reached (per dimension, the bins
+  B_d(X)). The constraints see only per-dimension marginals, so an action must
+  be free to put mass in bins only other actions reached; a cell outside the
+  box is in no reached bin and could only lower the likelihood. (The thesis
+  program ranges over all visited cells; for the fully visited Double
+  Integrator grid that is the whole grid, of which the box is the part any
+  constraint touches.) Unvisited cells keep their own coordinates here and are
+  merged into the δ-MDP's "unknown" column afterwards.
+- Variables: the likelihood involves only the observed entries y_j(X'), and
+  the constraints only the marginals m_{j,d}. So each action gets y for its
+  observed cells and one marginal vector per dimension, tied by
+  m_{j,d} ≥ (marginal of y_j) and Σ_b m_{j,d}(b) = 1. Any residual marginals
+  with equal totals are realisable on a full box (e.g. by their product), and
+  extra mass on an observed cell only raises the likelihood, so this is exact
+  for the box support — with about half the variables of one per box cell,
+  and no exponential cone for unobserved entries. The residual mass
+  1 − Σ y_j is spread over the box as the product of the residual marginals
+  (the likelihood is indifferent to where it goes; the product is the
+  maximum-entropy choice).
+- A dimension with L_d = 0 (position in the Double Integrator, B_0 = 0) shares
+  one marginal vector per cell instead of a chain of equalities.
+- 1-D actions: constraints only between neighbours in sorted action order
+  (they imply every pair by the triangle inequality). Otherwise every pair.
+  Pairs of equal actions get equalities, one bin dropped (the row sums imply
+  it; a redundant equality makes the KKT system singular).
 - The problem separates by cell. Cells whose empirical estimate already meets
   every constraint are optimal as they are (it is the unconstrained optimum)
   and skip the solver; the rest are solved in groups of whole cells, one
   block-diagonal cvxpy problem per group (fewer compilations). A group the
   solver fails on is re-solved cell by cell; a cell that still fails falls back
   to its empirical estimate (eq. 4.12) and is counted in ``MLEReport``.
-- 1-D actions: constraints only between neighbours in sorted action order
-  (they imply every pair by the triangle inequality). Otherwise every pair.
-- A dimension with L_d ‖a − ã‖ = 0 gives equalities; one bin of each such
-  family is dropped because the row sums already imply it (a redundant
-  equality makes the KKT system singular).
+- Terminal successors have no bin in any dimension, so the per-dimension
+  bound does not cover them: a batch with terminal transitions is refused.
 """
 from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass
-from typing import Callable, Optional, Sequence
+from typing import Optional, Sequence
 
 import cvxpy as cp
 import numpy as np
@@ -54,17 +66,18 @@ from .point_models import FictitiousNext, cell_or_sample_reward, successor_count
 
 ACCEPT_VIOLATION = 1e-6  # largest constraint violation of an accepted solution (after renormalising rows)
 # Clarabel stops at 1e-7 relative gap/feasibility rather than 1e-8: a quarter fewer interior-point
-# iterations, and the result is still checked against ACCEPT_VIOLATION.
+# iterations; every result is still checked against ACCEPT_VIOLATION.
 SOLVER_OPTIONS = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7}
 EMPIRICAL_SLACK = 1e-12  # rounding of equal marginals summed in different orders
-DEFAULT_GROUP_VARIABLES = 20_000  # variables per cvxpy problem (see docs/mle_timing.md)
+RESIDUAL_FUZZ = 1e-9  # interior-point residue below the solver's accuracy: treated as zero
+DEFAULT_GROUP_VARIABLES = 5_000  # variables per cvxpy problem, measured fastest (README of bench)
 
 
 @dataclass(frozen=True)
 class MLEReport:
     cells: int
     solver_cells: int  # cells whose empirical estimate violated a constraint
-    failed_cells: int  # solver failure or inaccurate answer: empirical estimate (eq. 4.12) used instead
+    failed_cells: int  # solver failure or inaccurate answer: empirical estimate (eq. 4.12) kept
     problems: int  # cvxpy problems solved, retries included
     variables: int
     max_violation: float  # over the accepted solutions
@@ -76,86 +89,43 @@ class MLEReport:
 
 @dataclass(frozen=True)
 class MLESolution:
-    row: np.ndarray  # (V,) abstract action of each probability
-    outcome: np.ndarray  # (V,) successor id
-    prob: np.ndarray  # (V,)
+    rows: np.ndarray  # (T,) abstract action, sorted
+    outcomes: np.ndarray  # (T,) flat grid id of the successor
+    prob: np.ndarray  # (T,)
     report: MLEReport
 
 
-class _Layout:
-    """Variables (one per abstract action and outcome of its cell's union support) and constraint matrices."""
+@dataclass(frozen=True)
+class _Cells:
+    """What the estimate works on: samples, their cells and actions, and the observed entries."""
 
-    def __init__(self, sample_cell, actions, rows, outcomes, counts, coords_of, lipschitz) -> None:
-        n_cells = int(sample_cell.max()) + 1
-        self.n_cells = n_cells
-        # Union support per cell, ordered by cell then outcome id.
-        key_base = int(outcomes.max()) + 1
-        cell_out = np.unique(sample_cell[rows] * key_base + outcomes)
-        out_cell, out_id = cell_out // key_base, cell_out % key_base
-        m = np.bincount(out_cell, minlength=n_cells)
-        out_start = np.cumsum(m) - m
-        k = np.bincount(sample_cell, minlength=n_cells)
-        # Variables: samples in cell order, each followed by its cell's outcomes.
-        order = np.argsort(sample_cell, kind="stable")
-        per_sample = m[sample_cell[order]]
-        var_start = np.empty(len(sample_cell), np.int64)
-        var_start[order] = np.cumsum(per_sample) - per_sample
-        n_vars = int(per_sample.sum())
-        self.var_row = np.repeat(order, per_sample)
-        local = np.arange(n_vars) - np.repeat(var_start[order], per_sample)
-        self.var_out = out_start[sample_cell[self.var_row]] + local  # index into the union tables
-        self.outcome_id = out_id[self.var_out]
-        self.var_cell = sample_cell[self.var_row]
-        cell_vars = m * k
-        self.cell_var_start = np.cumsum(cell_vars) - cell_vars
-        self.cell_vars = cell_vars
-        obs = var_start[rows] + np.searchsorted(cell_out, sample_cell[rows] * key_base + outcomes) - out_start[
-            sample_cell[rows]]
-        self.freq = np.zeros(n_vars)
-        self.freq[obs] = counts / k[sample_cell[rows]]
-        self.rowsum = sp.csr_matrix((np.ones(n_vars), (self.var_row, np.arange(n_vars))),
-                                    shape=(len(sample_cell), n_vars))
-        self.eq, self.eq_cell, self.ineq, self.ineq_cell, self.bound = self._constraints(
-            sample_cell, actions, coords_of(out_id), out_cell, out_start, m, var_start, lipschitz)
+    sample_cell: np.ndarray  # (n,)
+    actions: np.ndarray  # (n, D)
+    rows: np.ndarray  # (E,) sorted by row then outcome
+    outcomes: np.ndarray  # (E,) flat grid ids
+    coords: np.ndarray  # (E, N) grid coordinates of the outcomes
+    freq: np.ndarray  # (E,) empirical probability (eq. 4.12)
+    bins: tuple
+    lipschitz: np.ndarray  # (N,) nan: dimension unconstrained
+    left: np.ndarray  # constraint pairs (sample ids) and their action distance
+    right: np.ndarray
+    dist: np.ndarray
 
-    def _constraints(self, sample_cell, actions, coords, out_cell, out_start, m, var_start, lipschitz):
-        left, right = _constraint_pairs(sample_cell, actions)
-        dist = np.linalg.norm(actions[left] - actions[right], axis=1)
-        pair_cell = sample_cell[left]
-        # Each pair spans its cell's outcomes: +1 on the left action's variable, −1 on the right one's.
-        reps = m[pair_cell]
-        pair = np.repeat(np.arange(len(left)), reps)
-        local = np.arange(int(reps.sum())) - np.repeat(np.cumsum(reps) - reps, reps)
-        o = out_start[pair_cell[pair]] + local
-        cols_l, cols_r = var_start[left[pair]] + local, var_start[right[pair]] + local
-        eq_parts, ineq_parts = [], []
-        for d, lip_d in enumerate(lipschitz):
-            if lip_d is None or not np.isfinite(lip_d):
+    @property
+    def n_cells(self) -> int:
+        return int(self.sample_cell.max()) + 1
+
+    def violation_per_cell(self, rows, coords, prob) -> np.ndarray:
+        """Worst excess of |P_d(b|a) − P_d(b|ã)| over L_d‖a − ã‖, per cell (≤ 0 when all hold)."""
+        worst = np.full(self.n_cells, -np.inf)
+        for d, lip in enumerate(self.lipschitz):
+            if np.isnan(lip):
                 continue
-            rank, n_bins = _bin_rank(out_cell, coords[:, d], len(m))
-            bound = lip_d * dist
-            equality = bound[pair] == 0
-            # Drop the last bin of equality families (implied by the row sums) and one-bin inequality families.
-            keep = np.where(equality, rank[o] < n_bins[pair_cell[pair]] - 1, n_bins[pair_cell[pair]] > 1)
-            eq_parts.append((pair, d, rank[o], cols_l, cols_r, keep & equality))
-            ineq_parts.append((pair, d, rank[o], cols_l, cols_r, keep & ~equality))
-        eq, eq_row_pair = _assemble(eq_parts, len(self.freq))
-        ineq, ineq_row_pair = _assemble(ineq_parts, len(self.freq))
-        lip = np.array([np.nan if v is None else v for v in lipschitz], float)
-        bounds = lip[ineq_row_pair[:, 1]] * dist[ineq_row_pair[:, 0]]
-        eq_cell = pair_cell[eq_row_pair[:, 0]] if len(eq_row_pair) else np.zeros(0, np.int64)
-        ineq_cell = pair_cell[ineq_row_pair[:, 0]] if len(ineq_row_pair) else np.zeros(0, np.int64)
-        return eq, eq_cell, ineq, ineq_cell, bounds
-
-    def violation_per_cell(self, x: np.ndarray) -> np.ndarray:
-        worst = np.zeros(self.n_cells)
-        np.maximum.at(worst, self.eq_cell, np.abs(self.eq @ x))
-        np.maximum.at(worst, self.ineq_cell, np.abs(self.ineq @ x) - self.bound)
-        return worst
-
-    def normalised(self, x: np.ndarray) -> np.ndarray:
-        x = np.maximum(x, 0.0)
-        return x / (self.rowsum @ x)[self.var_row]
+            marginal = np.zeros((len(self.sample_cell), self.bins[d]))
+            np.add.at(marginal, (rows, coords[:, d]), prob)
+            excess = np.abs(marginal[self.left] - marginal[self.right]).max(axis=1) - lip * self.dist
+            np.maximum.at(worst, self.sample_cell[self.left], excess)
+        return np.maximum(worst, 0.0)
 
 
 def _constraint_pairs(sample_cell: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -172,71 +142,178 @@ def _constraint_pairs(sample_cell: np.ndarray, actions: np.ndarray) -> tuple[np.
     return np.concatenate(left), np.concatenate(right)
 
 
-def _bin_rank(out_cell: np.ndarray, coord: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rank of each outcome's bin among the bins its cell reaches in one dimension, and bins per cell."""
-    key = out_cell * (int(coord.max()) + 1) + coord
-    uniq, inverse = np.unique(key, return_inverse=True)
-    first_of_cell = np.searchsorted(uniq, np.arange(n_cells) * (int(coord.max()) + 1))
-    rank = inverse - first_of_cell[out_cell]
-    n_bins = np.bincount(uniq // (int(coord.max()) + 1), minlength=n_cells)
-    return rank, n_bins
+class _Program:
+    """The whole batch's convex program in cvxpy-ready sparse form, rows and variables labelled by cell.
+
+    Variables: [y (observed entries) | per dimension: marginal vectors]. Each
+    group of cells is solved as the sub-program on its cells' labels.
+    """
+
+    def __init__(self, cells: _Cells, solve_cells: np.ndarray) -> None:
+        self.cells = cells
+        wanted = np.zeros(cells.n_cells, bool)
+        wanted[solve_cells] = True
+        self.entries = np.flatnonzero(wanted[cells.sample_cell[cells.rows]])
+        rows = cells.rows[self.entries]
+        self.entry_rows = rows
+        self.n_y = len(self.entries)
+        self.var_cell = [cells.sample_cell[rows]]
+        self._eq, self._le = [], []  # (row cell labels, coo rows, coo cols, values, rhs)
+        self.n_vars = self.n_y
+        self.marginals = []  # per dimension: (variable of each (row, bin) pair, rows, bins)
+        samples = np.flatnonzero(wanted[cells.sample_cell])
+        for d in range(len(cells.bins)):
+            self.marginals.append(self._dimension(d, samples, rows, cells.coords[self.entries, d]))
+
+    def _add(self, kind: list, cell, coo_rows, coo_cols, values, rhs) -> None:
+        kind.append((cell, coo_rows, coo_cols, values, rhs))
+
+    def _new_vars(self, cell_of_var: np.ndarray) -> np.ndarray:
+        ids = self.n_vars + np.arange(len(cell_of_var))
+        self.n_vars += len(cell_of_var)
+        self.var_cell.append(cell_of_var)
+        return ids
+
+    def _dimension(self, d: int, samples: np.ndarray, rows: np.ndarray, coord: np.ndarray):
+        cells = self.cells
+        sample_cell = cells.sample_cell
+        width = cells.bins[d]
+        # Bins of dimension d reached by each cell: B_d(X), as sorted (cell, bin) keys.
+        reached = np.unique(sample_cell[rows] * width + coord)
+        reached_cell = reached // width
+        start = np.searchsorted(reached, np.arange(cells.n_cells) * width)
+        n_bins = np.bincount(reached_cell, minlength=cells.n_cells)
+        # Every sample of a solved cell, paired with each bin of its cell.
+        per = n_bins[sample_cell[samples]]
+        pair_sample = np.repeat(samples, per)
+        pair_key = reached[np.repeat(start[sample_cell[samples]], per) + _ranges(per)]
+        pair_bin = pair_key % width
+        shared = cells.lipschitz[d] == 0  # one marginal per cell
+        if shared:
+            table_vars = self._new_vars(reached_cell)
+            pair_var = table_vars[np.searchsorted(reached, pair_key)]
+            self._sum_to_one(table_vars, reached_cell, np.searchsorted(np.unique(reached_cell), reached_cell))
+        else:
+            pair_var = self._new_vars(sample_cell[pair_sample])
+            self._sum_to_one(pair_var, sample_cell[pair_sample], np.searchsorted(samples, pair_sample))
+        # m_{j,d}(b) ≥ Σ_{entries of j in bin b} y: one row per (sample, bin).
+        n_pairs = len(pair_sample)
+        base = self._rows(self._le)
+        pair_index = np.searchsorted(pair_sample * width + pair_bin, rows * width + coord)
+        self._add(self._le, sample_cell[pair_sample],
+                  np.concatenate([base + pair_index, base + np.arange(n_pairs)]),
+                  np.concatenate([np.arange(self.n_y), pair_var]),
+                  np.concatenate([np.ones(self.n_y), -np.ones(n_pairs)]), np.zeros(n_pairs))
+        if not shared and not np.isnan(cells.lipschitz[d]):
+            self._neighbour_rows(d, samples, pair_sample, pair_bin, pair_var, n_bins)
+        return pair_var, pair_sample, pair_bin, pair_index
+
+    def _sum_to_one(self, var, cell_of_var, group) -> None:
+        n_groups = int(group.max()) + 1 if len(group) else 0
+        first = np.searchsorted(group, np.arange(n_groups))
+        base = self._rows(self._eq)
+        self._add(self._eq, cell_of_var[first], base + group, var, np.ones(len(var)), np.ones(n_groups))
+
+    def _neighbour_rows(self, d, samples, pair_sample, pair_bin, pair_var, n_bins) -> None:
+        """|m_t(b) − m_u(b)| ≤ L_d‖a_t − a_u‖ for each constraint pair (t, u) and bin b of their cell."""
+        cells = self.cells
+        wanted = np.isin(cells.left, samples)
+        left, right, bound = cells.left[wanted], cells.right[wanted], cells.lipschitz[d] * cells.dist[wanted]
+        first = np.searchsorted(pair_sample, samples)  # marginal vectors are contiguous per sample
+        pos_l, pos_r = first[np.searchsorted(samples, left)], first[np.searchsorted(samples, right)]
+        per = n_bins[cells.sample_cell[left]]
+        offset = _ranges(per)
+        p = np.repeat(np.arange(len(left)), per)
+        var_l, var_r = pair_var[np.repeat(pos_l, per) + offset], pair_var[np.repeat(pos_r, per) + offset]
+        cell = cells.sample_cell[left[p]]
+        equal = bound[p] == 0
+        keep_eq = equal & (offset < per[p] - 1)  # the last bin is implied by both rows summing to one
+        for kind, mask, signs, rhs in ((self._eq, keep_eq, (1.0,), np.zeros(int(keep_eq.sum()))),
+                                       (self._le, ~equal, (1.0, -1.0), None)):
+            for sign in signs:
+                n = int(mask.sum())
+                base = self._rows(kind)
+                r = base + np.arange(n)
+                self._add(kind, cell[mask], np.concatenate([r, r]), np.concatenate([var_l[mask], var_r[mask]]),
+                          np.concatenate([np.full(n, sign), np.full(n, -sign)]),
+                          rhs if rhs is not None else bound[p][mask])
+
+    @staticmethod
+    def _rows(kind: list) -> int:
+        return sum(len(part[4]) for part in kind)
+
+    def matrices(self):
+        """(A_eq, b_eq, eq_cell, A_le, b_le, le_cell, var_cell) over the whole program."""
+        out = []
+        for kind in (self._eq, self._le):
+            n_rows = self._rows(kind)
+            mat = sp.csr_matrix((np.concatenate([p[3] for p in kind]),
+                                 (np.concatenate([p[1] for p in kind]), np.concatenate([p[2] for p in kind]))),
+                                shape=(n_rows, self.n_vars))
+            out += [mat, np.concatenate([p[4] for p in kind]), np.concatenate([p[0] for p in kind])]
+        return (*out, np.concatenate(self.var_cell))
 
 
-def _assemble(parts, n_vars: int):
-    """Sparse rows (pair, dim, bin) in pair-major order, and the (pair, dim) of each row."""
-    if not parts or not any(p[-1].any() for p in parts):
-        return sp.csr_matrix((0, n_vars)), np.zeros((0, 2), np.int64)
-    pair = np.concatenate([p[0][p[-1]] for p in parts])
-    dim = np.concatenate([np.full(int(p[-1].sum()), p[1]) for p in parts])
-    rank = np.concatenate([p[2][p[-1]] for p in parts])
-    cols_l = np.concatenate([p[3][p[-1]] for p in parts])
-    cols_r = np.concatenate([p[4][p[-1]] for p in parts])
-    n_dims = int(dim.max()) + 1
-    n_rank = int(rank.max()) + 1
-    key = (pair * n_dims + dim) * n_rank + rank
-    uniq, row = np.unique(key, return_inverse=True)
-    mat = sp.csr_matrix((np.concatenate([np.ones(len(row)), -np.ones(len(row))]),
-                         (np.concatenate([row, row]), np.concatenate([cols_l, cols_r]))),
-                        shape=(len(uniq), n_vars))
-    pd = uniq // n_rank
-    return mat, np.stack([pd // n_dims, pd % n_dims], axis=1)
+def _ranges(lengths: np.ndarray) -> np.ndarray:
+    """0..n−1 for each n in ``lengths``, concatenated."""
+    return np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
 
 
-def _solve_group(layout: _Layout, cells: np.ndarray) -> tuple[Optional[np.ndarray], np.ndarray]:
-    """One cvxpy/Clarabel problem over whole cells; returns (x of those variables or None, variable ids)."""
-    var = np.concatenate([np.arange(s, s + n) for s, n in zip(layout.cell_var_start[cells], layout.cell_vars[cells])])
-    in_group = np.zeros(layout.n_cells, bool)
-    in_group[cells] = True
-    freq = layout.freq[var]
-    obs = freq > 0
-    blocks = [(layout.rowsum[np.unique(layout.var_row[var])], None, "eq1"),
-              (layout.eq[in_group[layout.eq_cell]], None, "eq0"),
-              (layout.ineq[in_group[layout.ineq_cell]], layout.bound[in_group[layout.ineq_cell]], "le")]
-    y = cp.Variable(int(obs.sum()))
-    z = cp.Variable(int((~obs).sum())) if (~obs).any() else None
-    constraints = [] if z is None else [z >= 0]
-    for mat, bound, kind in blocks:
-        if mat.shape[0] == 0:
-            continue
-        mat = mat[:, var].tocsc()
-        expr = mat[:, np.flatnonzero(obs)] @ y
-        if z is not None:
-            expr = expr + mat[:, np.flatnonzero(~obs)] @ z
-        # Two one-sided rows rather than cp.abs, which would add an auxiliary variable per row.
-        constraints += [expr == 1] if kind == "eq1" else [expr == 0] if kind == "eq0" else [expr <= bound,
-                                                                                           expr >= -bound]
-    problem = cp.Problem(cp.Minimize(-freq[obs] @ cp.log(y)), constraints)
+def _solve_group(program: _Program, matrices, cells: np.ndarray) -> Optional[np.ndarray]:
+    """One cvxpy/Clarabel problem over whole cells; the full-length x with this group's entries, or None."""
+    a_eq, b_eq, eq_cell, a_le, b_le, le_cell, var_cell = matrices
+    var = np.flatnonzero(np.isin(var_cell, cells))
+    n_y = int(np.searchsorted(var, program.n_y))  # the y variables come first
+    x = cp.Variable(len(var))
+    constraints = []
+    for mat, rhs, row_cell, equality in ((a_eq, b_eq, eq_cell, True), (a_le, b_le, le_cell, False)):
+        rows = np.flatnonzero(np.isin(row_cell, cells))
+        if len(rows):
+            expr = mat[rows][:, var] @ x
+            constraints.append(expr == rhs[rows] if equality else expr <= rhs[rows])
+    freq = program.cells.freq[program.entries[var[:n_y]]]
+    problem = cp.Problem(cp.Minimize(-freq @ cp.log(x[:n_y])), constraints)
     try:
         problem.solve(solver=cp.CLARABEL, **SOLVER_OPTIONS)
     except cp.error.SolverError:
-        return None, var
-    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or y.value is None:
-        return None, var
-    x = np.empty(len(var))
-    x[obs] = y.value
-    if z is not None:
-        x[~obs] = z.value
-    return x, var
+        return None
+    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
+        return None
+    full = np.zeros(program.n_vars)
+    full[var] = x.value
+    rows_eq, rows_le = np.isin(eq_cell, cells), np.isin(le_cell, cells)
+    worst = max(np.abs(a_eq[rows_eq] @ full - b_eq[rows_eq]).max(initial=0.0),
+                (a_le[rows_le] @ full - b_le[rows_le]).max(initial=0.0), -x.value[:n_y].min(initial=0.0))
+    return full if worst <= ACCEPT_VIOLATION else None
+
+
+def _recover(program: _Program, x: np.ndarray, accepted: np.ndarray):
+    """Rows of the accepted samples: observed entries y, plus the residual mass as the product of the
+    residual marginals over the box (one dimension at a time)."""
+    cells = program.cells
+    n = len(cells.sample_cell)
+    y = np.maximum(x[:program.n_y], 0.0)
+    take = accepted[program.entry_rows]
+    y_rows, y_coords, y = program.entry_rows[take], cells.coords[program.entries[take]], y[take]
+    residual = np.maximum(1.0 - np.bincount(y_rows, weights=y, minlength=n), 0.0)
+    z_rows = np.flatnonzero(accepted & (residual > RESIDUAL_FUZZ))
+    z_weight, z_coords = residual[z_rows], np.zeros((len(z_rows), 0), np.int64)
+    for pair_var, pair_sample, pair_bin, pair_index in program.marginals:
+        r = x[pair_var] - np.bincount(pair_index, weights=np.maximum(x[:program.n_y], 0.0),
+                                      minlength=len(pair_var))
+        keep = (r > RESIDUAL_FUZZ) & accepted[pair_sample]
+        r_sample, r_bin, r = pair_sample[keep], pair_bin[keep], r[keep]
+        r = r / np.bincount(r_sample, weights=r, minlength=n)[r_sample]
+        # Join each partial z entry of a sample with every residual bin of that sample.
+        count = np.bincount(r_sample, minlength=n)
+        first = np.searchsorted(r_sample, np.arange(n))
+        per = count[z_rows]
+        pick = np.repeat(first[z_rows], per) + _ranges(per)
+        z_rows, z_weight = np.repeat(z_rows, per), np.repeat(z_weight, per) * r[pick]
+        z_coords = np.hstack([np.repeat(z_coords, per, axis=0), r_bin[pick][:, None]])
+    rows = np.concatenate([y_rows, z_rows])
+    outcomes = np.ravel_multi_index(tuple(np.vstack([y_coords, z_coords]).T), cells.bins)
+    return rows, outcomes, np.concatenate([y, z_weight])
 
 
 def _groups(cells: np.ndarray, sizes: np.ndarray, budget: int) -> list[np.ndarray]:
@@ -253,48 +330,78 @@ def _groups(cells: np.ndarray, sizes: np.ndarray, budget: int) -> list[np.ndarra
     return groups
 
 
+def _merged(rows, outcomes, prob, n_outcomes: int):
+    """Duplicate (row, outcome) entries summed, rows renormalised to one, sorted by row then outcome."""
+    keys, inverse = np.unique(rows * n_outcomes + outcomes, return_inverse=True)
+    prob = np.bincount(inverse, weights=prob, minlength=len(keys))
+    rows = keys // n_outcomes
+    prob = prob / np.bincount(rows, weights=prob)[rows]
+    return rows, keys % n_outcomes, prob
+
+
 def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, outcomes: np.ndarray,
-              counts: np.ndarray, coords_of: Callable[[np.ndarray], np.ndarray],
-              lipschitz: Optional[Sequence[Optional[float]]],
+              counts: np.ndarray, bins: Sequence[int], lipschitz: Optional[Sequence[Optional[float]]],
               group_variables: int = DEFAULT_GROUP_VARIABLES) -> MLESolution:
     """Constrained MLE of every cell's rows.
 
-    ``rows``, ``outcomes``, ``counts``: the observed (abstract action, successor
-    id, count) entries; ``coords_of(ids)`` the integer bin of each successor id
-    in every state dimension; ``lipschitz[d]`` the bound L_d (None: no
-    constraint on d; ``lipschitz=None``: the unconstrained estimate).
+    ``rows``, ``outcomes``, ``counts``: the observed (abstract action, flat grid
+    id of the successor, count) entries, each abstract action's counts summing
+    to the number of samples of its cell; ``bins``: the grid shape;
+    ``lipschitz[d]``: L_d (None: dimension d unconstrained; ``lipschitz=None``:
+    every dimension unconstrained, i.e. the empirical estimate).
     """
     start = time.perf_counter()
     sample_cell = np.asarray(sample_cell, np.int64)
     actions = np.asarray(actions, float).reshape(len(sample_cell), -1)
-    layout = _Layout(sample_cell, actions, np.asarray(rows, np.int64), np.asarray(outcomes, np.int64),
-                     np.asarray(counts, float), coords_of, list(lipschitz) if lipschitz is not None else [])
-    x = layout.freq.copy()
-    needs_solver = np.flatnonzero(layout.violation_per_cell(x) > EMPIRICAL_SLACK)
+    bins = tuple(int(b) for b in bins)
+    lip = np.full(len(bins), np.nan) if lipschitz is None else np.array(
+        [np.nan if v is None else v for v in lipschitz], float)
+    if len(lip) != len(bins):
+        raise ValueError(f"mle needs one Lipschitz constant per state dimension ({len(bins)}), got {len(lip)}")
+    order = np.lexsort((outcomes, rows))
+    rows, outcomes, counts = (np.asarray(v)[order] for v in (rows, outcomes, counts))
+    k = np.bincount(sample_cell)
+    left, right = _constraint_pairs(sample_cell, actions)
+    cells = _Cells(sample_cell=sample_cell, actions=actions, rows=rows.astype(np.int64),
+                   outcomes=outcomes.astype(np.int64),
+                   coords=np.stack(np.unravel_index(outcomes.astype(np.int64), bins), axis=1),
+                   freq=counts / k[sample_cell[rows]], bins=bins, lipschitz=lip, left=left, right=right,
+                   dist=np.linalg.norm(actions[left] - actions[right], axis=1))
+    needs_solver = np.flatnonzero(cells.violation_per_cell(cells.rows, cells.coords, cells.freq) > EMPIRICAL_SLACK)
+    program = _Program(cells, needs_solver)
+    matrices = program.matrices()
     setup = time.perf_counter()
+    x = np.zeros(program.n_vars)
+    accepted_cells = np.zeros(cells.n_cells, bool)
     failed, problems = 0, 0
-    queue = _groups(needs_solver, layout.cell_vars[needs_solver], group_variables)
+    sizes = np.bincount(matrices[-1], minlength=cells.n_cells)[needs_solver]
+    queue = _groups(needs_solver, sizes, group_variables)
     while queue:
-        cells = queue.pop(0)
-        solution, var = _solve_group(layout, cells)
+        group = queue.pop(0)
+        solution = _solve_group(program, matrices, group)
         problems += 1
         if solution is not None:
-            trial = x.copy()
-            trial[var] = solution
-            trial = layout.normalised(trial)
-            if layout.violation_per_cell(trial)[cells].max() <= ACCEPT_VIOLATION:
-                x = trial
-                continue
-        if len(cells) > 1:
-            queue = [np.array([c]) for c in cells] + queue  # isolate the failing cell(s)
+            x += solution  # groups have disjoint variables
+            accepted_cells[group] = True
+        elif len(group) > 1:
+            queue = [np.array([c]) for c in group] + queue  # isolate the failing cell(s)
         else:
-            failed += 1  # x keeps the empirical rows of this cell
+            failed += 1
     solved = time.perf_counter()
-    violation = layout.violation_per_cell(x)
-    report = MLEReport(cells=layout.n_cells, solver_cells=len(needs_solver), failed_cells=failed, problems=problems,
-                       variables=len(x), max_violation=float(max(violation.max(), 0.0)),
-                       seconds={"setup": setup - start, "solve": solved - setup})
-    return MLESolution(row=layout.var_row, outcome=layout.outcome_id, prob=x, report=report)
+    accepted = accepted_cells[sample_cell]
+    z_rows, z_outcomes, z_prob = _recover(program, x, accepted)
+    keep = ~accepted[cells.rows]  # every other cell keeps its empirical rows
+    n_outcomes = int(np.prod(bins))
+    out_rows, out_outcomes, prob = _merged(np.concatenate([cells.rows[keep], z_rows]),
+                                           np.concatenate([cells.outcomes[keep], z_outcomes]),
+                                           np.concatenate([cells.freq[keep], z_prob]), n_outcomes)
+    coords = np.stack(np.unravel_index(out_outcomes, bins), axis=1)
+    violation = cells.violation_per_cell(out_rows, coords, prob)
+    report = MLEReport(cells=cells.n_cells, solver_cells=len(needs_solver), failed_cells=failed, problems=problems,
+                       variables=program.n_vars, max_violation=float(violation[accepted_cells].max(initial=0.0)),
+                       seconds={"setup": setup - start, "solve": solved - setup,
+                                "recover": time.perf_counter() - solved})
+    return MLESolution(rows=out_rows, outcomes=out_outcomes, prob=prob, report=report)
 
 
 def build_mle_mdp(batch: Batch, grid: StateGrid, task: TaskModel, next_state: FictitiousNext,
@@ -302,19 +409,16 @@ def build_mle_mdp(batch: Batch, grid: StateGrid, task: TaskModel, next_state: Fi
                   group_variables: int = DEFAULT_GROUP_VARIABLES) -> AbstractMDP:
     """δ-MDP whose rows are the constrained MLE over real and fictitious samples; diagnostics carry the report."""
     start = time.perf_counter()
-    if lipschitz is not None and len(lipschitz) != grid.ndim:
-        raise ValueError(f"mle needs one Lipschitz constant per state dimension ({grid.ndim}), got {len(lipschitz)}")
     index, rows, outcomes, counts, reward_sum, n_fict = successor_counts(batch, grid, task, next_state,
                                                                          by_grid_cell=True)
     if np.any(outcomes == grid.n_cells):
         raise ValueError("the mle model has no per-dimension bound for terminal transitions; "
                          "use it on tasks without terminal states")
     counted = time.perf_counter()
-    sol = solve_mle(index.sample_cell, batch.actions, rows, outcomes, counts, grid.coords_from_ids, lipschitz,
-                    group_variables)
+    sol = solve_mle(index.sample_cell, batch.actions, rows, outcomes, counts, grid.bins, lipschitz, group_variables)
     # Unvisited successors merge into the unknown column; their probabilities add up.
     n_cols = index.n_cells + 2
-    keys, inverse = np.unique(sol.row * n_cols + index.columns_of_ids(sol.outcome), return_inverse=True)
+    keys, inverse = np.unique(sol.rows * n_cols + index.columns_of_ids(sol.outcomes), return_inverse=True)
     prob = np.bincount(inverse, weights=sol.prob, minlength=len(keys))
     per_action = index.samples_per_cell[index.sample_cell]
     report = sol.report.as_dict()

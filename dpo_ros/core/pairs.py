@@ -64,16 +64,15 @@ def same_cell_pairs(left_cells: np.ndarray, right_cells: np.ndarray, left_index:
 
 
 def _chunk(l_order, r_order, l_start, l_count, r_start, r_count, n_pairs, left_index, right_index) -> PairChunk:
-    total = int(n_pairs.sum())
-    group = np.repeat(np.arange(len(n_pairs)), n_pairs)
-    offset = np.arange(total) - np.repeat(np.cumsum(n_pairs) - n_pairs, n_pairs)
-    width = r_count[group]
-    left_local, right_local = np.divmod(offset, width)
-    right_rank = r_start[group] + right_local
-    left = left_index[l_order[l_start[group] + left_local]]
+    # One block per left sample: all right samples of its cell, in order (repeats, no integer division).
+    cell = np.repeat(np.arange(len(n_pairs)), l_count)
+    left_pos = l_start[cell] + np.arange(len(cell)) - np.repeat(np.cumsum(l_count) - l_count, l_count)
+    width = r_count[cell]
+    block_start = np.cumsum(width) - width
+    right_rank = np.repeat(r_start[cell] - block_start, width) + np.arange(int(width.sum()))
+    left = np.repeat(left_index[l_order[left_pos]], width)
     right = right_index[r_order[right_rank]]
-    segment_starts = np.flatnonzero(right_local == 0)
-    return PairChunk(left=left, right=right, segment_starts=segment_starts, right_rank=right_rank)
+    return PairChunk(left=left, right=right, segment_starts=block_start, right_rank=right_rank)
 
 
 def count_pairs(rows: np.ndarray, cols: np.ndarray, n_cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -20,12 +20,16 @@ def delta_next(batch: Batch, i: np.ndarray, j: np.ndarray) -> np.ndarray:
 
 
 def linear_next(a_matrix: np.ndarray) -> FictitiousNext:
-    """Known dynamics matrix A: s̃' = s̃ + (s' − s) + (A − I)(s̃ − s) (eq. 4.17)."""
-    a_minus_i = np.asarray(a_matrix, float) - np.eye(len(a_matrix))
+    """Known dynamics matrix A: s̃' = s̃ + (s' − s) + (A − I)(s̃ − s) (eq. 4.17), i.e. A s̃ + (s' − A s).
+
+    The second form costs one addition per pair once A s is computed per sample:
+    a matrix product per pair with a 2-wide inner axis dominated the update.
+    """
+    a_matrix = np.asarray(a_matrix, float)
 
     def next_state(batch: Batch, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        offset = batch.states[i] - batch.states[j]
-        return delta_next(batch, i, j) + offset @ a_minus_i.T
+        moved = batch.states @ a_matrix.T
+        return moved[i] + (batch.next_states - moved)[j]
 
     return next_state
 
