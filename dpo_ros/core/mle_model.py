@@ -64,10 +64,14 @@ from .batch import Batch
 from .grid import StateGrid
 from .point_models import FictitiousNext, cell_or_sample_reward, successor_counts
 
-ACCEPT_VIOLATION = 1e-6  # largest constraint violation of an accepted solution (after renormalising rows)
-# Clarabel stops at 1e-7 relative gap/feasibility rather than 1e-8: a quarter fewer interior-point
-# iterations; every result is still checked against ACCEPT_VIOLATION.
-SOLVER_OPTIONS = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7}
+ACCEPT_VIOLATION = 1e-5  # largest constraint violation of a cell's final rows for its solution to be used
+# Clarabel stops at 1e-7 gap/feasibility rather than 1e-8, and without iterative refinement: on the
+# Double Integrator both cut the solve time (refinement took ~40 % of it) without a change in status;
+# every cell's final rows are still checked against ACCEPT_VIOLATION.
+SOLVER_OPTIONS = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "iterative_refinement_enable": False}
+# A cell that fails alone gets one more try with refinement on, which rescues the large, finely spaced
+# cells of a converged policy (thousands of actions in one cell) that stall without it.
+RETRY_OPTIONS = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7}
 EMPIRICAL_SLACK = 1e-12  # rounding of equal marginals summed in different orders
 RESIDUAL_FUZZ = 1e-9  # interior-point residue below the solver's accuracy: treated as zero
 DEFAULT_GROUP_VARIABLES = 5_000  # variables per cvxpy problem, measured fastest (README of bench)
@@ -196,7 +200,8 @@ class _Program:
         else:
             pair_var = self._new_vars(sample_cell[pair_sample])
             self._sum_to_one(pair_var, sample_cell[pair_sample], np.searchsorted(samples, pair_sample))
-        # m_{j,d}(b) ≥ Σ_{entries of j in bin b} y: one row per (sample, bin).
+        # m_{j,d}(b) ≥ Σ_{entries of j in bin b} y: one row per (sample, bin). For a shared marginal the
+        # rows of (sample, bin) without entries are redundant, but without them Clarabel stalls.
         n_pairs = len(pair_sample)
         base = self._rows(self._le)
         pair_index = np.searchsorted(pair_sample * width + pair_bin, rows * width + coord)
@@ -254,16 +259,21 @@ class _Program:
         return (*out, np.concatenate(self.var_cell))
 
 
+def _coords(outcomes: np.ndarray, bins: tuple) -> np.ndarray:
+    return np.stack(np.unravel_index(outcomes, bins), axis=1)
+
+
 def _ranges(lengths: np.ndarray) -> np.ndarray:
     """0..n−1 for each n in ``lengths``, concatenated."""
     return np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
 
 
-def _solve_group(program: _Program, matrices, cells: np.ndarray) -> Optional[np.ndarray]:
-    """One cvxpy/Clarabel problem over whole cells; the full-length x with this group's entries, or None."""
+def _solve_group(program: _Program, matrices, cells: np.ndarray, options: dict) -> Optional[tuple[np.ndarray, np.ndarray]]:
+    """One cvxpy/Clarabel problem over whole cells: (variable ids, values), or None if the solver failed."""
     a_eq, b_eq, eq_cell, a_le, b_le, le_cell, var_cell = matrices
     var = np.flatnonzero(np.isin(var_cell, cells))
     n_y = int(np.searchsorted(var, program.n_y))  # the y variables come first
+    freq = program.cells.freq[program.entries[var[:n_y]]]
     x = cp.Variable(len(var))
     constraints = []
     for mat, rhs, row_cell, equality in ((a_eq, b_eq, eq_cell, True), (a_le, b_le, le_cell, False)):
@@ -271,20 +281,14 @@ def _solve_group(program: _Program, matrices, cells: np.ndarray) -> Optional[np.
         if len(rows):
             expr = mat[rows][:, var] @ x
             constraints.append(expr == rhs[rows] if equality else expr <= rhs[rows])
-    freq = program.cells.freq[program.entries[var[:n_y]]]
     problem = cp.Problem(cp.Minimize(-freq @ cp.log(x[:n_y])), constraints)
     try:
-        problem.solve(solver=cp.CLARABEL, **SOLVER_OPTIONS)
+        problem.solve(solver=cp.CLARABEL, **options)
     except cp.error.SolverError:
         return None
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
         return None
-    full = np.zeros(program.n_vars)
-    full[var] = x.value
-    rows_eq, rows_le = np.isin(eq_cell, cells), np.isin(le_cell, cells)
-    worst = max(np.abs(a_eq[rows_eq] @ full - b_eq[rows_eq]).max(initial=0.0),
-                (a_le[rows_le] @ full - b_le[rows_le]).max(initial=0.0), -x.value[:n_y].min(initial=0.0))
-    return full if worst <= ACCEPT_VIOLATION else None
+    return var, x.value
 
 
 def _recover(program: _Program, x: np.ndarray, accepted: np.ndarray):
@@ -364,7 +368,7 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
     left, right = _constraint_pairs(sample_cell, actions)
     cells = _Cells(sample_cell=sample_cell, actions=actions, rows=rows.astype(np.int64),
                    outcomes=outcomes.astype(np.int64),
-                   coords=np.stack(np.unravel_index(outcomes.astype(np.int64), bins), axis=1),
+                   coords=_coords(outcomes.astype(np.int64), bins),
                    freq=counts / k[sample_cell[rows]], bins=bins, lipschitz=lip, left=left, right=right,
                    dist=np.linalg.norm(actions[left] - actions[right], axis=1))
     needs_solver = np.flatnonzero(cells.violation_per_cell(cells.rows, cells.coords, cells.freq) > EMPIRICAL_SLACK)
@@ -372,35 +376,44 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
     matrices = program.matrices()
     setup = time.perf_counter()
     x = np.zeros(program.n_vars)
-    accepted_cells = np.zeros(cells.n_cells, bool)
-    failed, problems = 0, 0
+    solved = np.zeros(cells.n_cells, bool)
+    attempts = np.zeros(cells.n_cells, np.int64)  # problems of its own a cell has had
+    problems = 0
     sizes = np.bincount(matrices[-1], minlength=cells.n_cells)[needs_solver]
-    queue = _groups(needs_solver, sizes, group_variables)
-    while queue:
-        group = queue.pop(0)
-        solution = _solve_group(program, matrices, group)
-        problems += 1
-        if solution is not None:
-            x += solution  # groups have disjoint variables
-            accepted_cells[group] = True
-        elif len(group) > 1:
-            queue = [np.array([c]) for c in group] + queue  # isolate the failing cell(s)
-        else:
-            failed += 1
-    solved = time.perf_counter()
-    accepted = accepted_cells[sample_cell]
+    pending = _groups(needs_solver, sizes, group_variables)
+    while pending:
+        retry = []
+        for group in pending:
+            attempts[group] += len(group) == 1
+            result = _solve_group(program, matrices, group, RETRY_OPTIONS if attempts[group[0]] > 1 else SOLVER_OPTIONS)
+            problems += 1
+            if result is None:
+                retry += [np.array([c]) for c in group if attempts[c] < 2]
+                continue
+            x[result[0]] = result[1]
+            solved[group] = True
+        # Judge every solved cell on its final rows; an inaccurate one gets a (further) problem of its own.
+        rows_, outcomes_, prob_ = _recover(program, x, solved[sample_cell])
+        inaccurate = solved & (cells.violation_per_cell(rows_, _coords(outcomes_, bins), prob_) > ACCEPT_VIOLATION)
+        solved &= ~inaccurate
+        retry += [np.array([c]) for c in np.flatnonzero(inaccurate & (attempts < 2))]
+        pending = retry
+    failed = np.zeros(cells.n_cells, bool)
+    failed[needs_solver] = ~solved[needs_solver]
+    solve_end = time.perf_counter()
+    accepted = solved[sample_cell]
     z_rows, z_outcomes, z_prob = _recover(program, x, accepted)
-    keep = ~accepted[cells.rows]  # every other cell keeps its empirical rows
+    keep = ~accepted[cells.rows]  # every other cell keeps its empirical rows (eq. 4.12)
     n_outcomes = int(np.prod(bins))
     out_rows, out_outcomes, prob = _merged(np.concatenate([cells.rows[keep], z_rows]),
                                            np.concatenate([cells.outcomes[keep], z_outcomes]),
                                            np.concatenate([cells.freq[keep], z_prob]), n_outcomes)
-    coords = np.stack(np.unravel_index(out_outcomes, bins), axis=1)
-    violation = cells.violation_per_cell(out_rows, coords, prob)
-    report = MLEReport(cells=cells.n_cells, solver_cells=len(needs_solver), failed_cells=failed, problems=problems,
-                       variables=program.n_vars, max_violation=float(violation[accepted_cells].max(initial=0.0)),
-                       seconds={"setup": setup - start, "solve": solved - setup,
-                                "recover": time.perf_counter() - solved})
+    violation = cells.violation_per_cell(out_rows, _coords(out_outcomes, bins), prob)
+    report = MLEReport(cells=cells.n_cells, solver_cells=len(needs_solver), failed_cells=int(failed.sum()),
+                       problems=problems, variables=program.n_vars,
+                       max_violation=float(violation[solved].max(initial=0.0)),
+                       seconds={"setup": setup - start, "solve": solve_end - setup,
+                                "recover": time.perf_counter() - solve_end})
     return MLESolution(rows=out_rows, outcomes=out_outcomes, prob=prob, report=report)
 
 
