@@ -13,9 +13,10 @@ def main(argv=None) -> int:
     update = sub.add_parser("update", help="DPO.update phases on recorded batches")
     update.add_argument("--task", default="minigolf")
     update.add_argument("--repeats", type=int, default=7)
+    update.add_argument("--warmup", type=int, default=20, help="DPO updates before the second recorded batch")
     args = parser.parse_args(argv)
     if args.what in (None, "update"):
-        update_timing.run(getattr(args, "task", "minigolf"), getattr(args, "repeats", 7))
+        update_timing.run(getattr(args, "task", "minigolf"), getattr(args, "repeats", 7), getattr(args, "warmup", 20))
     return 0
 
 

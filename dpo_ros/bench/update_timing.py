@@ -33,8 +33,10 @@ def time_update(config, setup, batch, theta, repeats: int) -> dict:
     for _ in range(repeats):
         dpo = make_dpo(config, setup)
         dpo.theta = theta.copy()
+        cpu = time.process_time()
         _, reports = dpo.update(batch)
-        phases.append(reports.seconds)
+        # CPU seconds of this process next to the wall-clock phases: on a shared machine they differ.
+        phases.append({**reports.seconds, "total_cpu": time.process_time() - cpu})
     median = {k: float(np.median([p[k] for p in phases])) for k in phases[0]}
     yardstick = _argsort_seconds(reports.n_fictitious, repeats)
     return {"samples": len(batch), "cells": reports.n_cells, "fictitious": reports.n_fictitious,

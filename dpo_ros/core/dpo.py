@@ -50,7 +50,8 @@ class UpdateReport:
     projection_rmse_before: float
     projection_rmse_after: float
     theta_step_norm: float
-    seconds: dict  # per phase: aggregate+model, plan, targets, project, total
+    seconds: dict  # per phase: model (with its own sub-phases as model.<name>), plan, targets, project, total
+    model: dict = field(default_factory=dict)  # the transition model's own report (e.g. the MLE's)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -97,6 +98,8 @@ class DPO:
             converged=result.converged, optimal_actions=int(result.optimal.sum()),
             projection_rmse_before=fit.rmse_before, projection_rmse_after=fit.rmse_after,
             theta_step_norm=fit.step_norm,
-            seconds={"model": t_model, "plan": t_plan, "targets": t_targets, "project": t_project,
-                     "total": clock[-1] - clock[0]})
+            seconds={"model": t_model, **{f"model.{k}": v for d in mdp.diagnostics.values()
+                                          for k, v in d.get("seconds", {}).items()},
+                     "plan": t_plan, "targets": t_targets, "project": t_project, "total": clock[-1] - clock[0]},
+            model=mdp.diagnostics)
         return self.theta.copy(), report

@@ -35,6 +35,11 @@ class DPOAgent:
     def random_actions(rollout: Rollout) -> int:
         return 0
 
+    @property
+    def model_failed_cells(self) -> int:
+        """Cells of the last update whose estimator fell back (the MLE's solver failures)."""
+        return int(sum(d.get("failed_cells", 0) for d in self.last_report.model.values()))
+
 
 class ReinforceAgent:
     """GPOMDP with a Gaussian policy whose mean is the deterministic policy's output: every action is random."""
@@ -92,8 +97,8 @@ class PGPEAgent:
         return int(rollout.alive.sum())
 
 
-AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent, "reinforce": ReinforceAgent, "reinforce-star": ReinforceAgent,
-          "pgpe": PGPEAgent}
+AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent, "dpo-linear": DPOAgent, "reinforce": ReinforceAgent,
+          "reinforce-star": ReinforceAgent, "pgpe": PGPEAgent}
 
 
 def make_agent(config: dict, setup: TaskSetup):

@@ -2,7 +2,11 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import solve_discrete_are
+from scipy.optimize import minimize
 
+from ..core import LinearPolicy
+from ..tasks.double_integrator import DoubleIntegrator, DoubleIntegratorConfig
 from ..tasks.minigolf import Minigolf
 
 
@@ -29,3 +33,65 @@ def minigolf_optimal_return(env: Minigolf) -> float:
     """Expected optimal return for a start uniform in (0, s_max]."""
     _, values = minigolf_optimal_values(env)
     return float(values.mean())
+
+
+def linear_policy_return(env, policy, theta: np.ndarray, episodes: int, seed: int) -> tuple[float, float]:
+    """Mean discounted return of clip(θ s) over ``episodes`` and its standard error.
+
+    The same seed gives the same start states and noise for every θ (common
+    random numbers), so differences between policies are measured precisely.
+    """
+    rng = np.random.default_rng(seed)
+    states = env.reset(episodes, rng)
+    total, alive = np.zeros(episodes), np.ones(episodes, bool)
+    for t in range(env.horizon):
+        states, rewards, terminal, _ = env.step(states, policy.act(theta, states))
+        total += env.gamma**t * np.where(alive, rewards, 0.0)
+        alive &= ~terminal
+    return float(total.mean()), float(total.std(ddof=1) / np.sqrt(episodes))
+
+
+def lqr_gain(env: DoubleIntegrator) -> np.ndarray:
+    """Stationary discounted LQR gain K (a = K s) of the unclipped system, from the Riccati equation."""
+    g, a, b = env.gamma, env.a_matrix, env.b_matrix
+    r = np.array([[env.config.r]])
+    p = solve_discrete_are(np.sqrt(g) * a, np.sqrt(g) * b, np.diag(env.q_diag), r)
+    return -g * np.linalg.solve(r + g * b.T @ p @ b, b.T @ p @ a)
+
+
+def double_integrator_best_linear(env: DoubleIntegrator, search_episodes: int = 5000, refine_episodes: int = 100_000,
+                                  test_episodes: int = 400_000) -> dict:
+    """Best clip(θ s) by a dense θ grid (common random numbers), refined by Nelder–Mead on more episodes.
+
+    Clipping of states and actions makes the Riccati gain only a candidate, so
+    it is simulated too; the winner's return is re-estimated on fresh noise
+    (the search's own estimate is optimistically biased).
+    """
+    policy = LinearPolicy(env.state_dim, env.action_low, env.action_high)
+    lqr = lqr_gain(env)
+    grid = [np.array([[p, v]]) for p in np.linspace(-1.6, 0.0, 33) for v in np.linspace(-3.0, 0.0, 31)]
+    scores = [linear_policy_return(env, policy, th, search_episodes, seed=1)[0] for th in grid + [lqr]]
+    start = (grid + [lqr])[int(np.argmax(scores))]
+    fit = minimize(lambda th: -linear_policy_return(env, policy, th.reshape(1, 2), refine_episodes, seed=2)[0],
+                   start.reshape(-1), method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-5})
+    best = fit.x.reshape(1, 2)
+    value, se = linear_policy_return(env, policy, best, test_episodes, seed=3)
+    lqr_value, lqr_se = linear_policy_return(env, policy, lqr, test_episodes, seed=3)
+    return {"theta": best.tolist(), "return": value, "se": se, "lqr_theta": lqr.tolist(), "lqr_return": lqr_value,
+            "lqr_se": lqr_se}
+
+
+# double_integrator_best_linear(DoubleIntegrator()) with its defaults (≈ 1 CPU-minute), recorded so that
+# plots need not recompute it; test_double_integrator checks it against a cheaper recomputation.
+# The Riccati gain [[-0.8073, -1.7345]] scores −1.38606 on the same test noise: clipping barely matters.
+DOUBLE_INTEGRATOR_BEST_LINEAR = {"theta": [[-0.8006, -1.7245]], "return": -1.3860, "se": 0.0012}
+
+
+def task_references(config: dict) -> dict:
+    """Reference lines for a task's learning figure: {label: (value, linestyle)}."""
+    if config["task"] != "double-integrator":
+        return {}
+    env_config = DoubleIntegratorConfig(**config["env"])
+    best = (DOUBLE_INTEGRATOR_BEST_LINEAR if env_config == DoubleIntegratorConfig()
+            else double_integrator_best_linear(DoubleIntegrator(env_config)))
+    return {"best linear policy": (best["return"], "--")}

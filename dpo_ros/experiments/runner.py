@@ -27,7 +27,8 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
     setup = task_setup(config)
     agent = make_agent(config, setup)
     env_rng, algo_rng = seed_streams(seed)
-    curves = {"return": [], "failures": [], "update_seconds": [], "sample_seconds": [], "random_actions": []}
+    curves = {"return": [], "failures": [], "update_seconds": [], "sample_seconds": [], "random_actions": [],
+              "model_failed_cells": []}
     thetas = [agent.theta.tolist()]
     for iteration in range(config["iterations"]):
         start = time.perf_counter()
@@ -41,6 +42,7 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
         curves["sample_seconds"].append(sampled - start)
         curves["update_seconds"].append(learned - sampled)
         curves["random_actions"].append(int(agent.random_actions(ro)))
+        curves["model_failed_cells"].append(getattr(agent, "model_failed_cells", 0))
         thetas.append(agent.theta.tolist())
         if progress is not None:
             progress.put((seed, iteration, curves["return"][-1], curves["failures"][-1], learned - sampled))
@@ -61,6 +63,8 @@ def summarise(config: dict, results: list[dict]) -> dict:
             "failures_total": int(failures.sum()),
             "failures_per_batch_mean": float(failures.mean()),
             "random_actions": int(sum(sum(r["curves"]["random_actions"]) for r in results)),
+            # cells where the transition model fell back to its empirical estimate (mle solver failures)
+            "model_failed_cells": int(sum(sum(r["curves"]["model_failed_cells"]) for r in results)),
         },
         "theta_final": [r["thetas"][-1] for r in results],
         "timing": {

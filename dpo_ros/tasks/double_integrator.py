@@ -30,6 +30,9 @@ class DoubleIntegratorConfig:
     horizon: int = 20
     gamma: float = 0.95
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "q", tuple(float(v) for v in self.q))  # YAML gives a list; configs compare equal
+
 
 class DoubleIntegrator:
     state_dim = 2
