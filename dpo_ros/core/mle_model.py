@@ -349,8 +349,7 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
     """Constrained MLE of every cell's rows.
 
     ``rows``, ``outcomes``, ``counts``: the observed (abstract action, flat grid
-    id of the successor, count) entries, each abstract action's counts summing
-    to the number of samples of its cell; ``bins``: the grid shape;
+    id of the successor, count) entries; ``bins``: the grid shape;
     ``lipschitz[d]``: L_d (None: dimension d unconstrained; ``lipschitz=None``:
     every dimension unconstrained, i.e. the empirical estimate).
     """
@@ -364,12 +363,11 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
         raise ValueError(f"mle needs one Lipschitz constant per state dimension ({len(bins)}), got {len(lip)}")
     order = np.lexsort((outcomes, rows))
     rows, outcomes, counts = (np.asarray(v)[order] for v in (rows, outcomes, counts))
-    k = np.bincount(sample_cell)
     left, right = _constraint_pairs(sample_cell, actions)
     cells = _Cells(sample_cell=sample_cell, actions=actions, rows=rows.astype(np.int64),
                    outcomes=outcomes.astype(np.int64),
                    coords=_coords(outcomes.astype(np.int64), bins),
-                   freq=counts / k[sample_cell[rows]], bins=bins, lipschitz=lip, left=left, right=right,
+                   freq=counts / np.bincount(rows, weights=counts)[rows], bins=bins, lipschitz=lip, left=left, right=right,
                    dist=np.linalg.norm(actions[left] - actions[right], axis=1))
     needs_solver = np.flatnonzero(cells.violation_per_cell(cells.rows, cells.coords, cells.freq) > EMPIRICAL_SLACK)
     program = _Program(cells, needs_solver)
