@@ -11,7 +11,7 @@ import sys
 def _update(args) -> None:
     from . import update_timing
 
-    update_timing.run(args.task, args.repeats)
+    update_timing.run(args.task, args.repeats, args.warmup)
 
 
 def _world(args) -> None:
@@ -38,6 +38,7 @@ def main(argv=None) -> int:
     update = sub.add_parser("update", help="DPO.update phases on recorded batches")
     update.add_argument("--task", default="minigolf")
     update.add_argument("--repeats", type=int, default=7)
+    update.add_argument("--warmup", type=int, default=20, help="DPO updates before the second recorded batch")
     world = sub.add_parser("world", help="World.step against bare mujoco.mj_step")
     world.add_argument("--steps", type=int, default=20_000)
     ros = sub.add_parser("ros", help="lockstep steps/s vs a bare ping-pong, realtime latency")

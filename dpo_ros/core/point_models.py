@@ -20,35 +20,51 @@ def delta_next(batch: Batch, i: np.ndarray, j: np.ndarray) -> np.ndarray:
 
 
 def linear_next(a_matrix: np.ndarray) -> FictitiousNext:
-    """Known dynamics matrix A: s̃' = s̃ + (s' − s) + (A − I)(s̃ − s) (eq. 4.17)."""
-    a_minus_i = np.asarray(a_matrix, float) - np.eye(len(a_matrix))
+    """Known dynamics matrix A: s̃' = s̃ + (s' − s) + (A − I)(s̃ − s) (eq. 4.17), i.e. A s̃ + (s' − A s).
+
+    The second form costs one addition per pair once A s is computed per sample:
+    a matrix product per pair with a 2-wide inner axis dominated the update.
+    """
+    a_matrix = np.asarray(a_matrix, float)
 
     def next_state(batch: Batch, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        offset = batch.states[i] - batch.states[j]
-        return delta_next(batch, i, j) + offset @ a_minus_i.T
+        moved = batch.states @ a_matrix.T
+        return moved[i] + (batch.next_states - moved)[j]
 
     return next_state
 
 
+def estimate_a_matrix(batch: Batch) -> np.ndarray:
+    """Least-squares A of s' ≈ A s + B a + c over the batch (the A block of the regression on [s, a, 1])."""
+    n, dim = batch.states.shape
+    design = np.hstack([batch.states, batch.actions, np.ones((n, 1))])
+    coef, *_ = np.linalg.lstsq(design, batch.next_states, rcond=None)
+    return coef[:dim].T
+
+
 def successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, next_state: FictitiousNext,
-                     chunk_pairs: int = DEFAULT_CHUNK_PAIRS):
+                     chunk_pairs: int = DEFAULT_CHUNK_PAIRS, by_grid_cell: bool = False):
     """Counts of fictitious successors per abstract action, plus summed fictitious rewards.
 
     Returns (index, rows, cols, counts, reward_sum, n_fictitious); reward_sum is
-    None when the task has no reward function.
+    None when the task has no reward function. ``cols`` are successor columns
+    of the δ-MDP, or with ``by_grid_cell`` flat grid ids (``grid.n_cells`` for
+    terminal), which keep apart the unvisited cells the δ-MDP lumps together.
     """
     index = CellIndex(batch, grid)
     n = len(batch)
     rows, cols, counts = [], [], []
     reward_sum = np.zeros(n) if task.reward_fn is not None else None
     rank_to_sample = np.empty(n, np.int64)
+    n_cols = grid.n_cells + 1 if by_grid_cell else index.n_cells + 2
     n_fictitious = 0
     for chunk in same_cell_pairs(index.sample_cell, index.sample_cell, chunk_pairs=chunk_pairs):
         i, j = chunk.left, chunk.right
         ns = next_state(batch, i, j)
-        succ = index.columns(ns, fictitious_terminal(task, batch, j, ns))
+        terminal = fictitious_terminal(task, batch, j, ns)
+        succ = index.outcome_ids(ns, terminal) if by_grid_cell else index.columns(ns, terminal)
         rank_to_sample[chunk.right_rank] = j
-        r, c, k = count_pairs(chunk.right_rank, succ, index.n_cells + 2)
+        r, c, k = count_pairs(chunk.right_rank, succ, n_cols)
         rows.append(rank_to_sample[r]), cols.append(c), counts.append(k)
         if reward_sum is not None:
             reward_sum += np.bincount(j, weights=task.reward_fn(batch.states[i], batch.actions[j], ns), minlength=n)

@@ -47,9 +47,11 @@ def plot_curves(ax, summaries: list[dict], key: str) -> None:
 
 
 def summary_references(summaries: list[dict]) -> dict:
-    """Reference lines a summary carries: the robot's pre- and post-fault returns of θ0."""
+    """Reference lines of the task (e.g. the best linear policy) and of the summaries (the robot's θ0 returns)."""
+    from .references import task_references
+
     ref = next((s["reference"] for s in summaries if "reference" in s), {})
-    lines = {}
+    lines = task_references(summaries[0]["config"])
     if "prefault_return" in ref:
         lines["θ0 before the fault"] = (ref["prefault_return"], "--", "k")
     if "postfault_return" in ref:

@@ -10,6 +10,7 @@ import yaml
 
 from ..config_files import config_dir
 from ..core import DPO, DPOConfig, LinearPolicy, RBFPolicy, StateGrid, TaskModel, TransitionModelConfig
+from ..tasks.double_integrator import DoubleIntegrator, DoubleIntegratorConfig
 from ..tasks.minigolf import Minigolf, MinigolfConfig
 from ..tasks.robot import RobotAdaptation
 from ..tasks.rollout import Rollout, rollout
@@ -36,6 +37,16 @@ def minigolf_setup(config: dict, seed: int) -> TaskSetup:
     episodes = config["batch"]["episodes"]
     return TaskSetup(env=env, policy=policy, theta0=np.asarray(p["theta0"], float), task_model=env.task_model(),
                      episodes=episodes, collect=lambda behaviour, rng: rollout(env, behaviour, episodes, rng),
+                     returns=lambda ro: ro.discounted_returns(env.gamma))
+
+
+def double_integrator_setup(config: dict, seed: int) -> TaskSetup:
+    env = DoubleIntegrator(DoubleIntegratorConfig(**config["env"]))
+    policy = LinearPolicy(env.state_dim, env.action_low, env.action_high)
+    theta0 = np.asarray(config["policy"]["theta0"], float).reshape(policy.theta_shape)
+    episodes = config["batch"]["episodes"]
+    return TaskSetup(env=env, policy=policy, theta0=theta0, task_model=env.task_model(), episodes=episodes,
+                     collect=lambda behaviour, rng: rollout(env, behaviour, episodes, rng),
                      returns=lambda ro: ro.discounted_returns(env.gamma))
 
 
@@ -69,7 +80,8 @@ def robot_references(config: dict, seed: int, theta: np.ndarray) -> dict:
     return {"prefault_return": robot_policy_return(theta, world, seed, episodes, steps), "postfault_return": faulty}
 
 
-TASKS: dict[str, Callable[[dict, int], TaskSetup]] = {"minigolf": minigolf_setup, "robot-adaptation": robot_setup}
+TASKS: dict[str, Callable[[dict, int], TaskSetup]] = {"minigolf": minigolf_setup, "double-integrator": double_integrator_setup,
+                                                      "robot-adaptation": robot_setup}
 
 
 def task_setup(config: dict, seed: int = 0) -> TaskSetup:
@@ -87,8 +99,10 @@ def make_grid(config: dict) -> StateGrid:
 
 def dpo_config(config: dict, gamma: float, horizon: int | None) -> DPOConfig:
     d = config["dpo"]
+    lip_per_dim = d.get("lipschitz_per_dim")
     model = TransitionModelConfig(name=d["model"], lipschitz=d.get("lipschitz", 0.0),
-                                  a_matrix=_tuple_rows(d.get("a_matrix")))
+                                  a_matrix=_tuple_rows(d.get("a_matrix")),
+                                  lipschitz_per_dim=None if lip_per_dim is None else tuple(lip_per_dim))
     return DPOConfig(gamma=gamma, alpha=d["alpha"], lam=d["lam"], model=model, horizon=horizon,
                      epsilon=d["epsilon"], tie_tolerance=d["tie_tolerance"], projection_steps=d["projection_steps"],
                      projection_patience=d["projection_patience"])
@@ -101,4 +115,7 @@ def make_dpo(config: dict, setup: TaskSetup) -> DPO:
 
 
 def _tuple_rows(matrix):
-    return None if matrix is None else tuple(tuple(float(v) for v in row) for row in matrix)
+    """Rows of A as nested tuples; None and the string "estimate" pass through."""
+    if matrix is None or isinstance(matrix, str):
+        return matrix
+    return tuple(tuple(float(v) for v in row) for row in matrix)

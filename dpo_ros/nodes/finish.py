@@ -13,7 +13,7 @@ def finish_run(store: RunStore, config: dict, history: dict, references: dict) -
               "references": references,
               "curves": {"return": history["return"], "failures": [0] * iterations,
                          "update_seconds": history["update_seconds"], "sample_seconds": history["sample_seconds"],
-                         "random_actions": [0] * iterations}}
+                         "random_actions": [0] * iterations, "model_failed_cells": [0] * iterations}}
     summary = summarise(config, [result])
     audit = audit_run(store.root)
     summary["summary"]["random_actions"] = audit["random_actions"]
