@@ -16,7 +16,9 @@ from typing import Optional
 
 import numpy as np
 
+
 from ..core import TaskModel
+from .episodic import EpisodicTask
 
 
 @dataclass(frozen=True)
@@ -34,7 +36,7 @@ class DoubleIntegratorConfig:
         object.__setattr__(self, "q", tuple(float(v) for v in self.q))  # YAML gives a list; configs compare equal
 
 
-class DoubleIntegrator:
+class DoubleIntegrator(EpisodicTask):
     state_dim = 2
 
     def __init__(self, config: DoubleIntegratorConfig | None = None) -> None:
@@ -46,14 +48,6 @@ class DoubleIntegrator:
         self.action_low = np.array([-c.bound])
         self.action_high = np.array([c.bound])
         self._rng: Optional[np.random.Generator] = None
-
-    @property
-    def horizon(self) -> int:
-        return self.config.horizon
-
-    @property
-    def gamma(self) -> float:
-        return self.config.gamma
 
     def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """n start states uniform in [−bound, bound]²; ``rng`` also drives the noise of later steps."""

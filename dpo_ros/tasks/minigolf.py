@@ -5,7 +5,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+
 from ..core import TaskModel
+from .episodic import EpisodicTask
 
 GRAVITY = 9.81
 
@@ -26,7 +28,7 @@ class MinigolfConfig:
     gamma: float = 0.99
 
 
-class Minigolf:
+class Minigolf(EpisodicTask):
     """Vectorised over a batch of balls; the transition is deterministic, only the start is random."""
 
     state_dim = 1
@@ -35,14 +37,6 @@ class Minigolf:
         self.config = config or MinigolfConfig()
         self.action_low = np.array([self.config.action_low])
         self.action_high = np.array([self.config.action_high])
-
-    @property
-    def horizon(self) -> int:
-        return self.config.horizon
-
-    @property
-    def gamma(self) -> float:
-        return self.config.gamma
 
     def friction(self, s: np.ndarray) -> np.ndarray:
         c = self.config
