@@ -9,7 +9,7 @@ from dpo_ros.core import Batch, StateGrid, TaskModel, TransitionModelConfig, bui
 from dpo_ros.core.mle_model import build_mle_mdp, solve_mle
 from dpo_ros.core.point_models import build_point_mdp, estimate_a_matrix, linear_next
 
-TOL = 1e-5  # mle.ACCEPT_VIOLATION: how far a constraint may be violated
+TOL = 1e-5  # how far a bound may be broken on these small cells (mle.ACCEPT_VIOLATION allows 1e-4)
 ARGMAX_TOL = 1e-4  # the optimum's location: at Clarabel's 1e-7 gap the flat likelihood leaves ~1e-5
 
 # One cell, two actions, three successor cells along a 1-D grid: the marginals are the rows themselves.
@@ -112,7 +112,7 @@ def test_solver_failure_falls_back_to_the_empirical_estimate_and_is_counted(monk
     monkeypatch.setattr(cp.Problem, "solve", fail)
     prob, report = tiny([1.0])
     assert prob == pytest.approx(COUNTS / 10.0, abs=1e-15)
-    assert report.failed_cells == 1 and report.problems == 2  # fast settings, then the refinement retry
+    assert report.failed_cells == 1 and report.problems == len(mle.ATTEMPTS)  # every retry, then the fallback
 
 
 def test_inaccurate_solution_falls_back_and_is_counted(monkeypatch):

@@ -64,17 +64,22 @@ from .batch import Batch
 from .grid import StateGrid
 from .point_models import FictitiousNext, cell_or_sample_reward, successor_counts
 
-ACCEPT_VIOLATION = 1e-5  # largest constraint violation of a cell's final rows for its solution to be used
-# Clarabel stops at 1e-7 gap/feasibility rather than 1e-8, and without iterative refinement: on the
-# Double Integrator both cut the solve time (refinement took ~40 % of it) without a change in status;
-# every cell's final rows are still checked against ACCEPT_VIOLATION.
-SOLVER_OPTIONS = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "iterative_refinement_enable": False}
-# A cell that fails alone gets one more try with refinement on, which rescues the large, finely spaced
-# cells of a converged policy (thousands of actions in one cell) that stall without it.
-RETRY_OPTIONS = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7}
+# A cell's solution is used when its final rows break no bound by more than this. Clarabel's "almost
+# solved" answers on the largest cells (thousands of actions) miss by up to ~6e-5; the sampling error of
+# the frequencies being smoothed is ~1/√k ≈ 0.02 there.
+ACCEPT_VIOLATION = 1e-4
+# Solver attempts, as (Clarabel settings, ridge on the marginal variables). Groups of cells get the
+# first; a cell that fails (solver error, or rows off by more than ACCEPT_VIOLATION) is retried alone
+# down the list, then keeps its empirical rows. Measured on Double Integrator batches
+# (docs/stochastic.md): a 1e-7 gap without iterative refinement solves almost every cell in ~60 % of
+# the default time; refinement, then a 1e-6 ridge (it picks the least-norm point of the optimal face
+# — the marginals of a row with residual mass are not unique — and moves the objective by < 1e-5 per
+# row) rescue the few cells where Clarabel stops without progress.
+_TOL = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7}
+ATTEMPTS = (({**_TOL, "iterative_refinement_enable": False}, 0.0), (_TOL, 0.0), (_TOL, 1e-6))
 EMPIRICAL_SLACK = 1e-12  # rounding of equal marginals summed in different orders
 RESIDUAL_FUZZ = 1e-9  # interior-point residue below the solver's accuracy: treated as zero
-DEFAULT_GROUP_VARIABLES = 5_000  # variables per cvxpy problem, measured fastest (README of bench)
+DEFAULT_GROUP_VARIABLES = 5_000  # variables per cvxpy problem (docs/stochastic.md: group sizes measured)
 
 
 @dataclass(frozen=True)
@@ -268,7 +273,7 @@ def _ranges(lengths: np.ndarray) -> np.ndarray:
     return np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
 
 
-def _solve_group(program: _Program, matrices, cells: np.ndarray, options: dict) -> Optional[tuple[np.ndarray, np.ndarray]]:
+def _solve_group(program: _Program, matrices, cells: np.ndarray, attempt: int) -> Optional[tuple]:
     """One cvxpy/Clarabel problem over whole cells: (variable ids, values), or None if the solver failed."""
     a_eq, b_eq, eq_cell, a_le, b_le, le_cell, var_cell = matrices
     var = np.flatnonzero(np.isin(var_cell, cells))
@@ -281,7 +286,11 @@ def _solve_group(program: _Program, matrices, cells: np.ndarray, options: dict) 
         if len(rows):
             expr = mat[rows][:, var] @ x
             constraints.append(expr == rhs[rows] if equality else expr <= rhs[rows])
-    problem = cp.Problem(cp.Minimize(-freq @ cp.log(x[:n_y])), constraints)
+    options, ridge = ATTEMPTS[attempt]
+    objective = -freq @ cp.log(x[:n_y])
+    if ridge:
+        objective = objective + ridge * cp.sum_squares(x[n_y:])
+    problem = cp.Problem(cp.Minimize(objective), constraints)
     try:
         problem.solve(solver=cp.CLARABEL, **options)
     except cp.error.SolverError:
@@ -362,13 +371,12 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
     if len(lip) != len(bins):
         raise ValueError(f"mle needs one Lipschitz constant per state dimension ({len(bins)}), got {len(lip)}")
     order = np.lexsort((outcomes, rows))
-    rows, outcomes, counts = (np.asarray(v)[order] for v in (rows, outcomes, counts))
+    rows, outcomes = (np.asarray(v, np.int64)[order] for v in (rows, outcomes))
+    counts = np.asarray(counts, float)[order]
     left, right = _constraint_pairs(sample_cell, actions)
-    cells = _Cells(sample_cell=sample_cell, actions=actions, rows=rows.astype(np.int64),
-                   outcomes=outcomes.astype(np.int64),
-                   coords=_coords(outcomes.astype(np.int64), bins),
-                   freq=counts / np.bincount(rows, weights=counts)[rows], bins=bins, lipschitz=lip, left=left, right=right,
-                   dist=np.linalg.norm(actions[left] - actions[right], axis=1))
+    cells = _Cells(sample_cell=sample_cell, actions=actions, rows=rows, outcomes=outcomes,
+                   coords=_coords(outcomes, bins), freq=counts / np.bincount(rows, weights=counts)[rows], bins=bins,
+                   lipschitz=lip, left=left, right=right, dist=np.linalg.norm(actions[left] - actions[right], axis=1))
     needs_solver = np.flatnonzero(cells.violation_per_cell(cells.rows, cells.coords, cells.freq) > EMPIRICAL_SLACK)
     program = _Program(cells, needs_solver)
     matrices = program.matrices()
@@ -383,10 +391,10 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
         retry = []
         for group in pending:
             attempts[group] += len(group) == 1
-            result = _solve_group(program, matrices, group, RETRY_OPTIONS if attempts[group[0]] > 1 else SOLVER_OPTIONS)
+            result = _solve_group(program, matrices, group, max(attempts[group[0]] - 1, 0))
             problems += 1
             if result is None:
-                retry += [np.array([c]) for c in group if attempts[c] < 2]
+                retry += [np.array([c]) for c in group if attempts[c] < len(ATTEMPTS)]
                 continue
             x[result[0]] = result[1]
             solved[group] = True
@@ -394,7 +402,7 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
         rows_, outcomes_, prob_ = _recover(program, x, solved[sample_cell])
         inaccurate = solved & (cells.violation_per_cell(rows_, _coords(outcomes_, bins), prob_) > ACCEPT_VIOLATION)
         solved &= ~inaccurate
-        retry += [np.array([c]) for c in np.flatnonzero(inaccurate & (attempts < 2))]
+        retry += [np.array([c]) for c in np.flatnonzero(inaccurate & (attempts < len(ATTEMPTS)))]
         pending = retry
     failed = np.zeros(cells.n_cells, bool)
     failed[needs_solver] = ~solved[needs_solver]
