@@ -34,7 +34,7 @@ class StateGrid:
         if (low is None) != (high is None):
             raise ValueError("give both grid low and high bounds, or neither (bounds from the first batch)")
         if low is not None:
-            self._set_bounds(np.asarray(low, float), np.asarray(high, float))
+            self.set_bounds(np.asarray(low, float), np.asarray(high, float))
 
     @property
     def ndim(self) -> int:
@@ -50,7 +50,8 @@ class StateGrid:
     def fitted(self) -> bool:
         return self.low is not None
 
-    def _set_bounds(self, low: np.ndarray, high: np.ndarray) -> None:
+    def set_bounds(self, low: np.ndarray, high: np.ndarray) -> None:
+        """Fix the bounds (as when a learner restores a run), replacing any from fit()."""
         low, high = low.reshape(-1), high.reshape(-1)
         if low.shape != self.bins.shape or high.shape != self.bins.shape:
             raise ValueError(f"grid bounds need {self.ndim} values each, got {low.shape} and {high.shape}")
@@ -65,7 +66,7 @@ class StateGrid:
         """Take unknown bounds from the min/max of ``states``; fixed bounds are kept."""
         if not self.fitted:
             states = np.asarray(states, float)
-            self._set_bounds(states.min(axis=0), states.max(axis=0))
+            self.set_bounds(states.min(axis=0), states.max(axis=0))
         return self
 
     def coords(self, states: np.ndarray) -> np.ndarray:

@@ -120,7 +120,7 @@ class Learner(Node):
             self.next_episode = state["next_episode"]
             self.agent.dpo.theta = np.asarray(state["theta"], float)
             if state["grid_low"] is not None:
-                self.agent.dpo.grid._set_bounds(np.asarray(state["grid_low"]), np.asarray(state["grid_high"]))
+                self.agent.dpo.grid.set_bounds(np.asarray(state["grid_low"]), np.asarray(state["grid_high"]))
         self.batch = self.store.episodes(self.iteration)
         if self.batch and self.mode == "episodic":
             self.next_episode = max(self.next_episode, max(self.batch) + 1)

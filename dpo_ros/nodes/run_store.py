@@ -94,9 +94,6 @@ class RunStore:
     def save_theta_record(self, iteration: int, record: dict) -> None:
         write_json(self.root / "thetas" / f"{iteration:04d}.json", record)
 
-    def theta_records(self) -> list[dict]:
-        return [read_json(p) for p in sorted((self.root / "thetas").glob("[0-9]*.json"))]
-
     def load_versions(self) -> dict[int, list]:
         return {int(k): v for k, v in read_json(self.root / "policy_versions.json", {}).items()}
 
