@@ -7,7 +7,8 @@ from typing import Callable
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 # Sensors and commands: reliable, in order; a lost step would stall lockstep.
@@ -40,7 +41,9 @@ def spin_main(make_node: Callable[[list], object], args=None) -> int:
     argv = sys.argv if args is None else args
     rclpy.init(args=argv)
     node = None
-    executor = SingleThreadedExecutor()
+    # The events executor (experimental in Jazzy's rclpy) dispatches from middleware events instead of
+    # rebuilding a wait set per message: 447 vs 240–310 lockstep steps/s (python -m dpo_ros.bench ros).
+    executor = EventsExecutor()
     code = 0
     try:
         node = make_node(rclpy.utilities.remove_ros_args(argv))
