@@ -35,7 +35,11 @@ def linear_next(a_matrix: np.ndarray) -> FictitiousNext:
 
 
 def estimate_a_matrix(batch: Batch) -> np.ndarray:
-    """Least-squares A of s' ≈ A s + B a + c over the batch (the A block of the regression on [s, a, 1])."""
+    """Least-squares A of s' ≈ A s + B a + c over the batch (the A block of the regression on [s, a, 1]).
+
+    Identifiable only when the actions are not a linear function of the states: under a = θ s the
+    regressors are collinear, only A + Bθ is determined, and lstsq returns the least-norm split.
+    """
     n, dim = batch.states.shape
     design = np.hstack([batch.states, batch.actions, np.ones((n, 1))])
     coef, *_ = np.linalg.lstsq(design, batch.next_states, rcond=None)
