@@ -109,7 +109,6 @@ class _Cells:
     """What the estimate works on: samples, their cells and actions, and the observed entries."""
 
     sample_cell: np.ndarray  # (n,)
-    actions: np.ndarray  # (n, D)
     rows: np.ndarray  # (E,) sorted by row then outcome
     outcomes: np.ndarray  # (E,) flat grid ids
     coords: np.ndarray  # (E, N) grid coordinates of the outcomes
@@ -125,7 +124,7 @@ class _Cells:
         return int(self.sample_cell.max()) + 1
 
     def violation_per_cell(self, rows, coords, prob) -> np.ndarray:
-        """Worst excess of |P_d(b|a) − P_d(b|ã)| over L_d‖a − ã‖, per cell (≤ 0 when all hold)."""
+        """Worst excess of |P_d(b|a) − P_d(b|ã)| over L_d‖a − ã‖ per cell, 0 where every bound holds."""
         worst = np.full(self.n_cells, -np.inf)
         for d, lip in enumerate(self.lipschitz):
             if np.isnan(lip):
@@ -169,7 +168,7 @@ class _Program:
         self.var_cell = [cells.sample_cell[rows]]
         self._eq, self._le = [], []  # (row cell labels, coo rows, coo cols, values, rhs)
         self.n_vars = self.n_y
-        self.marginals = []  # per dimension: (variable of each (row, bin) pair, rows, bins)
+        self.marginals = []  # per dimension, per (sample, bin) pair: variable, sample, bin; entry → pair
         samples = np.flatnonzero(wanted[cells.sample_cell])
         for d in range(len(cells.bins)):
             self.marginals.append(self._dimension(d, samples, rows, cells.coords[self.entries, d]))
@@ -374,7 +373,7 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
     rows, outcomes = (np.asarray(v, np.int64)[order] for v in (rows, outcomes))
     counts = np.asarray(counts, float)[order]
     left, right = _constraint_pairs(sample_cell, actions)
-    cells = _Cells(sample_cell=sample_cell, actions=actions, rows=rows, outcomes=outcomes,
+    cells = _Cells(sample_cell=sample_cell, rows=rows, outcomes=outcomes,
                    coords=_coords(outcomes, bins), freq=counts / np.bincount(rows, weights=counts)[rows], bins=bins,
                    lipschitz=lip, left=left, right=right, dist=np.linalg.norm(actions[left] - actions[right], axis=1))
     needs_solver = np.flatnonzero(cells.violation_per_cell(cells.rows, cells.coords, cells.freq) > EMPIRICAL_SLACK)
