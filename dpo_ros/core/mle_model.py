@@ -17,11 +17,12 @@ Formulation decisions:
 - Support: the row of an action of X ranges over the box of grid cells whose
   every coordinate is a bin some sample of X reached (per dimension, the bins
   B_d(X)). The constraints see only per-dimension marginals, so an action must
-  be free to put mass in bins only other actions reached; a cell outside the
-  box is in no reached bin and could only lower the likelihood. (The thesis
-  program ranges over all visited cells; for the fully visited Double
-  Integrator grid that is the whole grid, of which the box is the part any
-  constraint touches.) Unvisited cells keep their own coordinates here and are
+  be free to put mass in bins only other actions reached. A cell outside the
+  box lies in a bin no sample of X reached in some dimension; the estimator is
+  not allowed to invent such successors. (The thesis program ranges over all
+  visited cells, which on the fully visited Double Integrator grid is the
+  whole grid; the two agreed on every cell we compared, see
+  docs/stochastic.md.) Unvisited cells keep their own coordinates here and are
   merged into the δ-MDP's "unknown" column afterwards.
 - Variables: the likelihood involves only the observed entries y_j(X'), and
   the constraints only the marginals m_{j,d}. So each action gets y for its
