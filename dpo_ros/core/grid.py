@@ -57,6 +57,7 @@ class StateGrid:
         width = (high - low) / self.bins
         # A dimension with zero extent puts every state into its first cell.
         self._inv_width = np.divide(1.0, width, out=np.zeros_like(width), where=width > 0)
+        self._max_coord = (self.bins - 1).astype(float)
 
     def fit(self, states: np.ndarray) -> "StateGrid":
         """Take unknown bounds from the min/max of ``states``; fixed bounds are kept."""
@@ -70,8 +71,12 @@ class StateGrid:
         if not self.fitted:
             raise RuntimeError("StateGrid has no bounds yet: call fit() with the first batch")
         states = np.asarray(states, float).reshape(-1, self.ndim)
-        scaled = np.floor((states - self.low) * self._inv_width)
-        return np.clip(scaled, 0, self.bins - 1).astype(np.int64)
+        # In place, with float bounds: clipping a float array against the int64 bins took 5× longer.
+        scaled = states - self.low
+        scaled *= self._inv_width
+        np.floor(scaled, out=scaled)
+        np.clip(scaled, 0.0, self._max_coord, out=scaled)
+        return scaled.astype(np.int64)
 
     def cells(self, states: np.ndarray) -> np.ndarray:
         """Flat cell ids (n,) int64."""
