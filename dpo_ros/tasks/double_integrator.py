@@ -65,7 +65,9 @@ class DoubleIntegrator:
         return states @ self.a_matrix.T + actions @ self.b_matrix.T
 
     def reward(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        return -(states**2 @ self.q_diag + self.config.r * np.sum(actions**2, axis=-1))
+        # einsum, not matmul: DPO scores millions of fictitious pairs, and a 2-wide matmul is slow
+        return -(np.einsum("...i,i->...", states * states, self.q_diag)
+                 + self.config.r * np.einsum("...i,...i->...", actions, actions))
 
     def step(self, states: np.ndarray, actions: np.ndarray):
         """(next_states, rewards, terminal, executed_actions) for a batch of masses."""
