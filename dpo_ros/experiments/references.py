@@ -35,18 +35,27 @@ def minigolf_optimal_return(env: Minigolf) -> float:
     return float(values.mean())
 
 
-def robot_policy_return(theta: np.ndarray, world_config: dict, seed: int, episodes: int, steps: int) -> float:
-    """Mean undiscounted return of clip(θ s) over ``episodes`` episodes of World(seed)'s reset sequence."""
+def robot_policy_return(theta: np.ndarray, world_config: dict, seed: int, episodes: int, steps: int,
+                        continuous: bool = False) -> float:
+    """Mean undiscounted return of clip(θ s) per ``steps``-long episode of World(seed)'s reset sequence.
+
+    ``continuous``: one reset, then ``episodes`` back-to-back segments, as the
+    learner sees them in continuous mode. A moving robot scores higher than one
+    starting at rest, so the two modes need their own references.
+    """
     from sim_bridge.world import World
 
     world = World(world_config, seed=seed)
     total = 0.0
-    for _ in range(episodes):
-        obs = world.reset()
+    obs = world.reset()
+    for episode in range(episodes):
+        if episode and not continuous:
+            obs = world.reset()
         for _ in range(steps):
             obs, reward, _ = world.step(np.clip(theta @ obs, -1.0, 1.0))
             total += reward
     return total / episodes
+
 
 def linear_policy_return(env, policy, theta: np.ndarray, episodes: int, seed: int) -> tuple[float, float]:
     """Mean discounted return of clip(θ s) over ``episodes`` and its standard error.

@@ -70,14 +70,17 @@ def robot_setup(config: dict, seed: int) -> TaskSetup:
 
 
 def robot_references(config: dict, seed: int, theta: np.ndarray) -> dict:
-    """The starting policy's return without and with the configured fault, on this seed's episodes."""
+    """The starting policy's return without and with the configured fault, on this seed's episodes,
+    collected the way the batches are (episodic, or one continuous stream)."""
     from .references import robot_policy_return
 
     episodes, steps = config["reference"]["episodes"], config["batch"]["steps"]
+    continuous = config["batch"]["mode"] == "continuous"
     world = dict(config["env"])
-    faulty = robot_policy_return(theta, world, seed, episodes, steps)
+    faulty = robot_policy_return(theta, world, seed, episodes, steps, continuous)
     world["compass_offset_deg"] = 0.0
-    return {"prefault_return": robot_policy_return(theta, world, seed, episodes, steps), "postfault_return": faulty}
+    return {"prefault_return": robot_policy_return(theta, world, seed, episodes, steps, continuous),
+            "postfault_return": faulty}
 
 
 TASKS: dict[str, Callable[[dict, int], TaskSetup]] = {"minigolf": minigolf_setup, "double-integrator": double_integrator_setup,

@@ -1,0 +1,39 @@
+"""Robot Adaptation through the offline runner: references measured like the batches, no random action."""
+import numpy as np
+import pytest
+
+from dpo_ros.experiments.config import resolve_config
+from dpo_ros.experiments.runner import run_seed
+from dpo_ros.experiments.setups import TASKS, robot_references
+
+SMALL = ["batch.episodes=3", "batch.steps=60", "reference.episodes=3"]
+
+
+@pytest.mark.parametrize("mode", ["episodic", "continuous"])
+def test_postfault_reference_is_the_first_batch_of_the_starting_policy(mode):
+    # The reference must be measured the way the learner collects: in continuous mode the robot is
+    # already moving after the first segment, which scores higher than a start at rest.
+    config = resolve_config("robot-adaptation", "dpo", SMALL + [f"batch.mode={mode}"])
+    setup = TASKS["robot-adaptation"](config, 7)
+    rollout = setup.collect(lambda states, episodes: setup.policy.act(setup.theta0, states), None)
+    first_batch = setup.returns(rollout).mean()
+    refs = robot_references(config, 7, setup.theta0)
+    assert refs["postfault_return"] == pytest.approx(first_batch, rel=1e-12)
+    assert refs["prefault_return"] != pytest.approx(refs["postfault_return"], abs=1e-3)
+
+
+def test_continuous_and_episodic_references_differ():
+    theta0 = TASKS["robot-adaptation"](resolve_config("robot-adaptation", "dpo", SMALL), 7).theta0
+    refs = {mode: robot_references(resolve_config("robot-adaptation", "dpo", SMALL + [f"batch.mode={mode}"]), 7, theta0)
+            for mode in ("episodic", "continuous")}
+    assert refs["episodic"]["postfault_return"] != pytest.approx(refs["continuous"]["postfault_return"], abs=1e-6)
+
+
+def test_short_adaptation_run_executes_no_random_action_and_reports_recovery():
+    config = resolve_config("robot-adaptation", "dpo", SMALL)
+    config["iterations"] = 3
+    result = run_seed(config, 0)
+    assert result["curves"]["random_actions"] == [0, 0, 0]
+    assert len(result["thetas"]) == 4
+    assert not np.allclose(result["thetas"][0], result["thetas"][-1])  # it learned something
+    assert set(result["references"]) == {"prefault_return", "postfault_return"}
