@@ -27,4 +27,5 @@ learner:
     seed: 0
     iterations: 100
     batch_mode: episodic      # episodic | continuous
+    algo: dpo                 # dpo (thesis settings) | dpo-nav (navigation-sensor grid, docs/results.md)
     set: [""]                 # section.key=value overrides of config/tasks/robot_adaptation.yaml

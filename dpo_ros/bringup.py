@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+from .experiments.agents import DPO_VARIANTS
 from .experiments.config import ConfigError, resolve_config
 from .experiments.setups import robot_theta0
 from .nodes.run_store import RunStore
@@ -26,7 +27,7 @@ WORLD_KEYS = ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "go
 
 
 def build_config(args) -> dict:
-    config = resolve_config("robot-adaptation", "dpo", args.set or [])
+    config = resolve_config("robot-adaptation", args.algo, args.set or [])
     config["iterations"] = args.iterations
     config["seed"] = args.seed
     config["batch"]["mode"] = args.batch_mode
@@ -131,6 +132,8 @@ def main(argv=None) -> int:
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--out", required=True, help="run directory (an unfinished one is resumed)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--algo", choices=DPO_VARIANTS, default="dpo",
+                        help="DPO preset of config/tasks/robot_adaptation.yaml (default: the thesis settings)")
     parser.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override any config value")
     parser.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     parser.add_argument("--batch-mode", choices=["episodic", "continuous"], default="episodic")

@@ -56,6 +56,34 @@ def test_same_seed_gives_identical_summaries(tmp_path):
     assert len(thetas) == config["iterations"] + 1
 
 
+def test_resume_keeps_finished_seeds_and_gives_the_uninterrupted_summary(tmp_path, monkeypatch):
+    from dpo_ros.experiments import runner
+
+    config = small_config("dpo", **{"batch.episodes": 40})
+    whole = run_experiment(config, [0, 1, 2], tmp_path / "whole", workers=1)
+    real_run_seed, calls = runner.run_seed, []
+
+    def dies_on_seed_2(cfg, seed, progress=None):
+        calls.append(seed)
+        if seed == 2:
+            raise KeyboardInterrupt  # the run is stopped during its last seed
+        return real_run_seed(cfg, seed, progress)
+
+    monkeypatch.setattr(runner, "run_seed", dies_on_seed_2)
+    with pytest.raises(KeyboardInterrupt):
+        run_experiment(config, [0, 1, 2], tmp_path / "cut", workers=1)
+    assert sorted(p.name for p in (tmp_path / "cut" / "seeds").iterdir()) == ["seed0.json", "seed1.json"]
+    monkeypatch.setattr(runner, "run_seed", lambda cfg, seed, progress=None: calls.append(seed) or
+                        real_run_seed(cfg, seed, progress))
+    calls.clear()
+    resumed = run_experiment(config, [0, 1, 2], tmp_path / "cut", workers=1, resume=True)
+    assert calls == [2]  # only the unfinished seed runs again
+    assert resumed["curves"] == whole["curves"] and resumed["theta_final"] == whole["theta_final"]
+    other = small_config("dpo", **{"batch.episodes": 41})
+    with pytest.raises(ValueError, match="different config"):
+        run_experiment(other, [0, 1, 2], tmp_path / "cut", workers=1, resume=True)
+
+
 def test_reinforce_counts_every_action_as_random(tmp_path):
     config = small_config("reinforce", **{"batch.episodes": 30})
     summary = run_experiment(config, [0], tmp_path, workers=1)

@@ -105,8 +105,11 @@ class PGPEAgent:
         return int(rollout.alive.sum())
 
 
-AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent, "dpo-linear": DPOAgent, "reinforce": ReinforceAgent,
+AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent, "dpo-linear": DPOAgent, "dpo-nav": DPOAgent,
+          "reinforce": ReinforceAgent,
           "reinforce-star": ReinforceAgent, "pgpe": PGPEAgent}
+# Presets the ROS learner may run: deterministic ones only.
+DPO_VARIANTS = tuple(name for name, cls in AGENTS.items() if cls is DPOAgent)
 
 
 def make_agent(config: dict, setup: TaskSetup):

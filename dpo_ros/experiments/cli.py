@@ -15,7 +15,8 @@ def _run(args) -> int:
     if args.iterations is not None:
         config["iterations"] = args.iterations
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    run_experiment(config, seeds, Path(args.out), workers=args.workers, log_every=args.log_every)
+    run_experiment(config, seeds, Path(args.out), workers=args.workers, log_every=args.log_every,
+                   resume=args.resume)
     return 0
 
 
@@ -53,10 +54,8 @@ def _sweep(args) -> int:
         if args.iterations is not None:
             config["iterations"] = args.iterations
         out = root / f"{args.algo}-{'x'.join(map(str, bins))}"
-        if args.resume and (out / "summary.json").is_file():
-            print(f"{out}: summary.json exists, kept (--resume)")
-        else:
-            run_experiment(config, list(range(args.seeds)), out, workers=args.workers, log_every=args.log_every)
+        run_experiment(config, list(range(args.seeds)), out, workers=args.workers, log_every=args.log_every,
+                       resume=args.resume)
         dirs.append(out)
     print(plot_learning_figure(dirs, root / "grid_study.png"))
     return 0
@@ -108,6 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override any config value")
     run.add_argument("--workers", type=int, default=None, help="parallel seed processes (default: CPU count)")
     run.add_argument("--log-every", type=int, default=None, help="print every N iterations per seed")
+    run.add_argument("--resume", action="store_true",
+                     help="load the seeds an earlier run into --out finished (OUT/seeds/) instead of running them")
     run.set_defaults(func=_run)
     plot = sub.add_parser("plot", help="learning curves of one or more run directories")
     plot.add_argument("dirs", nargs="+")
@@ -136,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override any config value")
     sweep.add_argument("--workers", type=int, default=None, help="parallel seed processes (default: CPU count)")
     sweep.add_argument("--log-every", type=int, default=None, help="print every N iterations per seed")
-    sweep.add_argument("--resume", action="store_true", help="keep grids whose summary.json already exists")
+    sweep.add_argument("--resume", action="store_true", help="keep the seeds each grid's run already finished")
     sweep.set_defaults(func=_sweep)
     return parser
 

@@ -104,19 +104,52 @@ def _print_progress(msg, iterations: int, log_every: int) -> None:
               f"update {upd * 1000:8.1f} ms", flush=True)
 
 
+def seed_result_path(out: Path, seed: int) -> Path:
+    return out / "seeds" / f"seed{seed}.json"
+
+
+def load_seed_results(config: dict, seeds: list[int], out: Path) -> dict[int, dict]:
+    """Finished seeds of an earlier run into ``out``; a seed run with another config is an error."""
+    done = {}
+    for seed in seeds:
+        path = seed_result_path(out, seed)
+        if path.is_file():
+            stored = json.loads(path.read_text())
+            if stored["config"] != json.loads(json.dumps(config)):
+                raise ValueError(f"{path} was run with a different config; resume with the same settings "
+                                 f"or choose another --out")
+            done[seed] = stored["result"]
+    return done
+
+
 def run_experiment(config: dict, seeds: list[int], out: Path, workers: Optional[int] = None,
-                   log_every: Optional[int] = None) -> dict:
+                   log_every: Optional[int] = None, resume: bool = False) -> dict:
+    """Run every seed, keep each one's result under ``out/seeds`` as it finishes, then summarise.
+
+    With ``resume`` the seeds already kept there are loaded instead of run again.
+    """
     out.mkdir(parents=True, exist_ok=True)
     iterations = config["iterations"]
+    done = load_seed_results(config, seeds, out) if resume else {}
+    todo = [s for s in seeds if s not in done]
     log_every = log_every or (1 if iterations * len(seeds) <= 1000 else max(1, iterations // 50))
-    workers = max(1, min(len(seeds), workers or os.cpu_count() or 1))
+    workers = max(1, min(len(todo), workers or os.cpu_count() or 1))
+    kept = f", {len(done)} seed(s) kept from an earlier run" if done else ""
     print(f"{config['task']} / {config['algo']}: seeds {seeds[0]}..{seeds[-1]}, {iterations} iterations, "
-          f"{workers} worker process(es) -> {out}", flush=True)
+          f"{workers} worker process(es){kept} -> {out}", flush=True)
+
+    def keep(result: dict) -> None:
+        seed_result_path(out, result["seed"]).parent.mkdir(exist_ok=True)
+        write_json_atomic(seed_result_path(out, result["seed"]), {"config": config, "result": result})
+        done[result["seed"]] = result
+
     if workers == 1:
         progress = _DirectPrinter(iterations, log_every)
-        results = [run_seed(config, s, progress) for s in seeds]
-    else:
-        results = _run_parallel(config, seeds, workers, iterations, log_every)
+        for s in todo:
+            keep(run_seed(config, s, progress))
+    elif todo:
+        _run_parallel(config, todo, workers, iterations, log_every, keep)
+    results = [done[s] for s in seeds]
     for r in results:
         write_json_atomic(out / f"thetas_seed{r['seed']}.json", r["thetas"])
     summary = summarise(config, results)
@@ -136,17 +169,18 @@ class _DirectPrinter:
         _print_progress(msg, *self.args)
 
 
-def _run_parallel(config, seeds, workers, iterations, log_every):
+def _run_parallel(config, seeds, workers, iterations, log_every, keep) -> None:
     ctx = mp.get_context("spawn")
     with ctx.Manager() as manager, ProcessPoolExecutor(workers, mp_context=ctx) as pool:
         progress = manager.Queue()
-        futures = [pool.submit(run_seed, config, s, progress) for s in seeds]
-        while not all(f.done() for f in futures):
+        pending = {pool.submit(run_seed, config, s, progress) for s in seeds}
+        while pending:
             try:
                 _print_progress(progress.get(timeout=0.2), iterations, log_every)
             except queue.Empty:
                 pass
+            for future in [f for f in pending if f.done()]:
+                pending.discard(future)
+                keep(future.result())
         while not progress.empty():
             _print_progress(progress.get(), iterations, log_every)
-        results = [f.result() for f in futures]
-    return sorted(results, key=lambda r: r["seed"])

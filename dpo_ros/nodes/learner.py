@@ -31,7 +31,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from ..experiments.agents import DPOAgent
+from ..experiments.agents import DPO_VARIANTS, DPOAgent
 from ..experiments.config import resolve_config
 from ..experiments.setups import robot_references, task_setup
 from ..tasks.rollout import Rollout
@@ -53,6 +53,7 @@ class Learner(Node):
         declare("seed", 0, ParameterDescriptor(description="world seed of the run (references, summary)"))
         declare("iterations", 100)
         declare("batch_mode", "episodic", ParameterDescriptor(description="episodic | continuous"))
+        declare("algo", "dpo", ParameterDescriptor(description=f"DPO preset: {' | '.join(DPO_VARIANTS)}"))
         declare("set", [""], ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY,
                                                  description="section.key=value overrides of the task config"))
         declare("sim_node", "sim_bridge")
@@ -103,7 +104,10 @@ class Learner(Node):
 
     # -- configuration and resume -----------------------------------------
     def _new_config(self, value) -> dict:
-        config = resolve_config("robot-adaptation", "dpo", [s for s in value("set") if s])
+        if value("algo") not in DPO_VARIANTS:
+            raise ValueError(f"learner algo must be one of {', '.join(DPO_VARIANTS)} (deterministic), "
+                             f"got {value('algo')!r}")
+        config = resolve_config("robot-adaptation", value("algo"), [s for s in value("set") if s])
         config["iterations"] = int(value("iterations"))
         config["seed"] = int(value("seed"))
         config["batch"]["mode"] = value("batch_mode")
