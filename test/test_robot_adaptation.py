@@ -5,6 +5,7 @@ import pytest
 from dpo_ros.experiments.config import resolve_config
 from dpo_ros.experiments.runner import run_seed
 from dpo_ros.experiments.setups import TASKS, robot_references
+from sim_bridge.world import OBSERVATION_NAMES
 
 SMALL = ["batch.episodes=3", "batch.steps=60", "reference.episodes=3"]
 
@@ -37,3 +38,19 @@ def test_short_adaptation_run_executes_no_random_action_and_reports_recovery():
     assert len(result["thetas"]) == 4
     assert not np.allclose(result["thetas"][0], result["thetas"][-1])  # it learned something
     assert set(result["references"]) == {"prefault_return", "postfault_return"}
+
+
+def test_dpo_nav_preset_aggregates_only_the_navigation_sensors():
+    config = resolve_config("robot-adaptation", "dpo-nav")
+    names = dict(zip(OBSERVATION_NAMES, config["grid"]["bins"]))
+    assert {n for n, b in names.items() if b > 1} == {"compass_cos", "compass_sin", "gyro_z", "velocimeter_x", "velocimeter_y"}
+    assert config["dpo"]["lam"] == 0.1 and config["algo"] == "dpo-nav"
+
+
+def test_bringup_refuses_a_randomised_algorithm(tmp_path, capsys):
+    from dpo_ros.bringup import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["robot-adaptation", "--algo", "pgpe", "--out", str(tmp_path / "run")])
+    assert stop.value.code == 2 and "invalid choice: 'pgpe'" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

@@ -50,5 +50,5 @@ algorithms:
   # The grid over the navigation sensors only (compass, gyro, velocimeter: 5⁵ cells; accelerometer and
   # magnetometer in one bin each, as the goal-seeking task does not depend on them) and λ 0.1, both
   # chosen on tuning seeds 100-104 (docs/results.md, "Beyond the thesis settings").
-  dpo-nav: {grid.bins: [1, 1, 5, 5, 5, 5, 5, 1, 1], dpo.lam: 0.1}
+  dpo-nav: {grid.bins: [1, 1, 5, 5, 5, 1, 1, 5, 5], dpo.lam: 0.1}
   pgpe: {}
