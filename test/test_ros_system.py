@@ -49,6 +49,30 @@ def test_lockstep_run_is_bit_identical_to_the_offline_runner_and_audits_clean(tm
     assert audit.returncode == 0 and "0 mismatches, 0 actions drawn at random" in audit.stdout
 
 
+def test_continuous_lockstep_run_learns_from_unbroken_windows_of_one_policy_version(tmp_path):
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
+            "--batch-mode", "continuous", "--algo", "dpo-nav", "--domain-id", str(new_domain()),
+            *[a for s in SMALL for a in ("--set", s)]]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=240, cwd=ROOT)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["algo"] == "dpo-nav" and summary["config"]["batch"]["mode"] == "continuous"
+    assert summary["audit"]["commands_checked"] == 3 * 2 * 40 and summary["audit"]["mismatches"] == 0
+    assert summary["summary"]["random_actions"] == 0
+    previous_end, previous_version = -1, 0
+    for iteration in range(3):
+        (window,) = sorted((out / "batches" / f"{iteration:04d}").glob("episode_*.npz"))
+        record = np.load(window)
+        assert len(record["steps"]) == 2 * 40 and np.all(np.diff(record["steps"]) == 1)
+        (version,) = np.unique(record["versions"])  # one policy version per window (an update may keep θ)
+        assert previous_version <= version <= iteration
+        previous_version = version
+        assert np.array_equal(record["next_observations"][:-1], record["observations"][1:])  # never reset
+        assert record["steps"][0] > previous_end  # windows neither overlap nor repeat
+        previous_end = record["steps"][-1]
+
+
 def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
     out, domain = tmp_path / "run", new_domain()
     config = resolve_config("robot-adaptation", "dpo", SMALL)
