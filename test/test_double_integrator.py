@@ -99,7 +99,8 @@ def test_sweep_runs_each_grid_and_draws_the_reference(tmp_path, capsys):
         summary = json.loads((tmp_path / f"dpo-{grid}" / "summary.json").read_text())
         assert summary["config"]["grid"]["bins"] == [int(b) for b in grid.split("x")]
     assert (tmp_path / "grid_study.png").is_file()
-    assert main(args + ["--resume"]) == 0 and "kept (--resume)" in capsys.readouterr().out
+    capsys.readouterr()
+    assert main(args + ["--resume"]) == 0 and capsys.readouterr().out.count("1 seed(s) kept from an earlier run") == 2
 
 
 def test_best_linear_reference_is_reproduced_and_matches_riccati():
