@@ -17,26 +17,20 @@ PRE = textwrap.dedent("""
     from std_msgs.msg import Float64MultiArray
 """)
 
+# spin in a thread, shut the context down from the main thread (one case per executor)
+SPIN_THEN_SHUTDOWN = """
+        rclpy.init(); n = rclpy.create_node("a"); ex = {executor}; ex.add_node(n)
+        err = []
+        def run():
+            try: ex.spin()
+            except BaseException as e: err.append(type(e).__name__)
+        t = threading.Thread(target=run); t.start(); time.sleep(0.5)
+        rclpy.shutdown(); t.join(5); print("alive" if t.is_alive() else "joined", err)
+    """
+
 CASES = {
-    # spin in a thread, shut the context down from the main thread
-    "thread_spin_then_rclpy_shutdown": """
-        rclpy.init(); n = rclpy.create_node("a"); ex = SingleThreadedExecutor(); ex.add_node(n)
-        err = []
-        def run():
-            try: ex.spin()
-            except BaseException as e: err.append(type(e).__name__)
-        t = threading.Thread(target=run); t.start(); time.sleep(0.5)
-        rclpy.shutdown(); t.join(5); print("alive" if t.is_alive() else "joined", err)
-    """,
-    "thread_multithreaded_spin_then_shutdown": """
-        rclpy.init(); n = rclpy.create_node("a"); ex = MultiThreadedExecutor(num_threads=2); ex.add_node(n)
-        err = []
-        def run():
-            try: ex.spin()
-            except BaseException as e: err.append(type(e).__name__)
-        t = threading.Thread(target=run); t.start(); time.sleep(0.5)
-        rclpy.shutdown(); t.join(5); print("alive" if t.is_alive() else "joined", err)
-    """,
+    "thread_spin_then_rclpy_shutdown": SPIN_THEN_SHUTDOWN.format(executor="SingleThreadedExecutor()"),
+    "thread_multithreaded_spin_then_shutdown": SPIN_THEN_SHUTDOWN.format(executor="MultiThreadedExecutor(num_threads=2)"),
     "executor_shutdown_from_other_thread": """
         rclpy.init(); n = rclpy.create_node("a"); ex = SingleThreadedExecutor(); ex.add_node(n)
         t = threading.Thread(target=ex.spin); t.start(); time.sleep(0.5)
