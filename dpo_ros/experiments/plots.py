@@ -86,7 +86,8 @@ def plot_learning_figure(dirs: Sequence[Path], out: Path, references: Optional[d
     if with_failures:
         plot_curves(axes[0, 1], summaries, "failures")
         axes[0, 1].set_ylabel(f"failures per batch of {summaries[0]['config']['batch']['episodes']}")
-    seeds = len(summaries[0]["seeds"])
+    counts = sorted({len(s["seeds"]) for s in summaries})
+    seeds = str(counts[0]) if len(counts) == 1 else f"{counts[0]}–{counts[-1]}"
     fig.suptitle(title or f"{summaries[0]['task']}: mean over {seeds} seeds, 95 % bootstrapped confidence bands",
                  fontsize=10)
     fig.tight_layout()
