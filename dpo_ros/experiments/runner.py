@@ -139,8 +139,9 @@ def run_experiment(config: dict, seeds: list[int], out: Path, workers: Optional[
           f"{workers} worker process(es){kept} -> {out}", flush=True)
 
     def keep(result: dict) -> None:
-        seed_result_path(out, result["seed"]).parent.mkdir(exist_ok=True)
-        write_json_atomic(seed_result_path(out, result["seed"]), {"config": config, "result": result})
+        path = seed_result_path(out, result["seed"])
+        path.parent.mkdir(exist_ok=True)
+        write_json_atomic(path, {"config": config, "result": result})
         done[result["seed"]] = result
 
     if workers == 1:
