@@ -130,6 +130,51 @@ def test_project_is_deterministic():
         assert getattr(a, name) == getattr(b, name)
 
 
+def test_cell_mean_loss_recovers_the_slope_of_a_staircase_the_sample_loss_shrinks():
+    """Targets k·(cell centre), as a δ-MDP would give one action per cell of a linear optimum.
+
+    Per-sample least squares has slope k·var(centre)/var(state) (regression dilution); the
+    cell-mean loss asks only that each cell's mean action meets its target: slope k.
+    """
+    states = (np.arange(400)[:, None] + 0.5) / 200 - 1.0  # uniform on [-1, 1], 50 per cell
+    cells = np.floor((states[:, 0] + 1.0) * 4).astype(int)  # 8 cells of width 0.25
+    centres = -1.0 + (cells + 0.5) / 4
+    targets = 2.0 * centres[:, None]
+    w0 = np.zeros((1, 1))
+    per_sample = project(states, targets, w0, alpha=0.01, lam=0.0, steps=3000)
+    per_cell = project(states, targets, w0, alpha=0.01, lam=0.0, steps=3000, cells=cells)
+    diluted = np.linalg.lstsq(states, targets, rcond=None)[0][0, 0]
+    assert diluted == pytest.approx(2.0 * np.var(centres) / np.var(states[:, 0]), rel=1e-9) and diluted < 1.99
+    assert per_sample.weights[0, 0] == pytest.approx(diluted, abs=1e-4)
+    assert per_cell.weights[0, 0] == pytest.approx(2.0, abs=1e-4)
+    assert per_cell.rmse_after < 1e-4  # every cell mean met exactly
+
+
+def test_cell_mean_loss_is_the_cell_size_weighted_least_squares_on_cell_means():
+    rng = np.random.default_rng(5)
+    phi = rng.normal(size=(120, 3))
+    cells = rng.integers(0, 15, size=120)
+    targets = rng.normal(size=(120, 2))
+    size = np.bincount(cells).astype(float)
+    mean_phi = np.stack([np.bincount(cells, phi[:, k]) for k in range(3)], axis=1) / size[:, None]
+    mean_t = np.stack([np.bincount(cells, targets[:, k]) for k in range(2)], axis=1) / size[:, None]
+    root = np.sqrt(size)[:, None]
+    expected = np.linalg.lstsq(root * mean_phi, root * mean_t, rcond=None)[0]
+    res = project(phi, targets, np.zeros((3, 2)), alpha=0.01, lam=0.0, steps=4000, cells=cells)
+    np.testing.assert_allclose(res.weights, expected, atol=1e-5)
+    residual = mean_phi @ res.weights - mean_t
+    assert res.rmse_after == pytest.approx(np.sqrt(np.sum(size[:, None] * residual**2) / 120), rel=1e-9)
+
+
+def test_cell_mean_loss_with_one_sample_per_cell_is_the_sample_loss_bit_for_bit():
+    rng = np.random.default_rng(6)
+    phi, targets, w0 = rng.normal(size=(60, 2)), rng.normal(size=(60, 1)), rng.normal(size=(2, 1))
+    a = project(phi, targets, w0, 0.01, 0.01, 300, -1.0, 1.0, patience=50)
+    b = project(phi, targets, w0, 0.01, 0.01, 300, -1.0, 1.0, patience=50, cells=np.arange(60)[::-1])
+    np.testing.assert_array_equal(a.weights, b.weights)
+    assert (a.rmse_before, a.rmse_after, a.loss_after) == (b.rmse_before, b.rmse_after, b.loss_after)
+
+
 # ---------------------------------------------------------------------------------------------
 # policies
 # ---------------------------------------------------------------------------------------------

@@ -14,6 +14,8 @@ from .planner import plan
 from .projection import nearest_optimal_targets, project
 from .transition_models import TransitionModelConfig, build_abstract_mdp
 
+PROJECTION_LOSSES = ("sample", "cell_mean")
+
 
 @dataclass(frozen=True)
 class DPOConfig:
@@ -26,6 +28,7 @@ class DPOConfig:
     tie_tolerance: float = 1e-6  # Q within this of the best counts as optimal
     projection_steps: int = 1000
     projection_patience: int = 100  # stop once this many Adam steps in a row found no lower loss
+    projection_loss: str = "sample"  # "sample" (thesis: RMSE over samples) or "cell_mean" (projection.py)
     max_sweeps: int = 100_000
 
     def __post_init__(self) -> None:
@@ -36,6 +39,9 @@ class DPOConfig:
             raise ValueError(f"dpo.lam must be >= 0, got {self.lam}")
         if self.projection_patience < 1:
             raise ValueError(f"dpo.projection_patience must be >= 1, got {self.projection_patience}")
+        if self.projection_loss not in PROJECTION_LOSSES:
+            raise ValueError(f"dpo.projection_loss must be one of {', '.join(PROJECTION_LOSSES)}, "
+                             f"got {self.projection_loss!r}")
         if self.projection_steps < 1:
             raise ValueError(f"dpo.projection_steps must be >= 1, got {self.projection_steps}")
 
@@ -92,7 +98,8 @@ class DPO:
         t_targets = lap()
         fit = project(self.policy.features(batch.states), targets, self.policy.weights(self.theta), cfg.alpha,
                       cfg.lam, cfg.projection_steps, self.policy.action_low, self.policy.action_high,
-                      cfg.projection_patience)
+                      cfg.projection_patience,
+                      cells=mdp.sample_cell if cfg.projection_loss == "cell_mean" else None)
         self.theta = self.policy.check_theta(self.policy.theta_from_weights(fit.weights))
         t_project = lap()
         per_cell = np.bincount(mdp.sample_cell)

@@ -11,6 +11,17 @@ clipped action the robot would execute: a saturated controller (a turn gain of
 targets are executed, hence in-box, actions. Adam with learning rate α runs a
 fixed number of steps from θ — the thesis's gradient-based projection — with a
 straight-through gradient at the clip, and the lowest-loss iterate is kept.
+
+Cell-mean loss (``cells`` given; ``dpo.projection_loss: cell_mean``): the
+residual is averaged over the samples of each cell before the RMSE, i.e. the
+new policy's mean action over a cell's states must meet the cell's target.
+The δ-MDP's answer is one action per cell; the per-sample loss also charges
+the policy for varying inside a cell, Σ_X Σ_{s∈X} ‖π(s) − π̄_X‖², a penalty on
+the gain proportional to the within-cell spread of the states. On a staircase
+of targets a per-sample fit shrinks the slope by var(cell centre) / var(state)
+(regression dilution), and the learner settles where that shrinkage balances
+the improvement: on the 9 × 9 Double Integrator at θ ≈ [−0.55, −1.23] instead of
+near the best linear [−0.80, −1.72] (docs/stochastic.md).
 """
 from __future__ import annotations
 
@@ -48,20 +59,40 @@ class ProjectionResult:
     step_norm: float
 
 
+class _CellMean:
+    """Replaces each sample's residual by the mean residual of its cell (n_X copies of it)."""
+
+    def __init__(self, cells: np.ndarray) -> None:
+        self.cells = np.asarray(cells)
+        self.size = np.bincount(self.cells).astype(np.float64)
+
+    def __call__(self, residual: np.ndarray) -> np.ndarray:
+        sums = np.stack([np.bincount(self.cells, weights=residual[:, d], minlength=len(self.size))
+                         for d in range(residual.shape[1])], axis=1)
+        return (sums / self.size[:, None])[self.cells]
+
+
 def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, alpha: float, lam: float,
-            steps: int, action_low=-np.inf, action_high=np.inf, patience: int | None = None) -> ProjectionResult:
+            steps: int, action_low=-np.inf, action_high=np.inf, patience: int | None = None,
+            cells: np.ndarray | None = None) -> ProjectionResult:
     """Adam on RMSE(clip(ΦW′) − Y) + λ‖W′ − W‖ from W′ = W; returns the lowest-loss iterate (deterministic).
 
     Stops after ``steps`` steps, or earlier once ``patience`` steps in a row
-    found no lower loss: Adam then only oscillates at the scale of α.
+    found no lower loss: Adam then only oscillates at the scale of α. With
+    ``cells`` (a cell label per sample) the RMSE is over cell-mean residuals,
+    weighted by cell size; ``rmse_*`` then report that RMSE.
     """
     n = len(features)
+    cell_mean = None if cells is None else _CellMean(cells)
     beta1, beta2, eps = 0.9, 0.999, 1e-8
     delta = np.zeros_like(weights)
     first_moment, second_moment = np.zeros_like(delta), np.zeros_like(delta)
     best, rmse0, best_step = None, None, 0
     for t in range(steps + 1):
         residual = np.clip(features @ (weights + delta), action_low, action_high) - targets
+        if cell_mean is not None:
+            # Σ_X n_X ‖r̄_X‖² = Σ_s ‖r̄_X(s)‖², and its gradient is Φᵀ r̄ with r̄ broadcast to the samples.
+            residual = cell_mean(residual)
         rmse = float(np.sqrt(np.sum(residual * residual) / n))
         norm = float(np.sqrt(np.sum(delta * delta)))
         loss = rmse + lam * norm
