@@ -71,6 +71,10 @@ def test_config_presets_and_grid_override():
     setup = task_setup(config)
     assert setup.theta0.tolist() == [[-0.3, -0.3]] and setup.env.gamma == 0.95 and setup.env.horizon == 20
     assert resolve_config("double-integrator", "pgpe")["pgpe"] == {"alpha": 1.0, "sigma0": 0.5, "rule": "natural"}
+    assert resolve_config("double-integrator", "dpo")["dpo"]["projection_targets"] == "shifted"
+    assert resolve_config("double-integrator", "dpo-nearest")["dpo"]["projection_targets"] == "nearest"
+    for task in ("minigolf", "robot-adaptation"):
+        assert resolve_config(task, "dpo")["dpo"]["projection_targets"] == "nearest"  # the thesis elsewhere
     assert resolve_config("double-integrator", "dpo-linear")["dpo"]["model"] == "linear"
 
 

@@ -113,7 +113,7 @@ def test_grid_bounds_come_from_the_first_batch_and_stay():
 
 
 @pytest.mark.parametrize("kwargs", [dict(alpha=0.0), dict(lam=-1.0), dict(epsilon=0.0), dict(tie_tolerance=0.0),
-                                    dict(projection_steps=0), dict(projection_loss="cells")])
+                                    dict(projection_steps=0), dict(projection_targets="shifted-by-cell")])
 def test_dpo_config_validation(kwargs):
     base = dict(gamma=0.9, alpha=0.01, lam=0.0)
     base.update(kwargs)

@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dpo_ros.core import LinearPolicy, RBFPolicy
-from dpo_ros.core.projection import nearest_optimal_targets, project
+from dpo_ros.core.projection import nearest_optimal_targets, project, shifted_targets
 
 
 # ---------------------------------------------------------------------------------------------
@@ -130,49 +130,60 @@ def test_project_is_deterministic():
         assert getattr(a, name) == getattr(b, name)
 
 
-def test_cell_mean_loss_recovers_the_slope_of_a_staircase_the_sample_loss_shrinks():
-    """Targets k·(cell centre), as a δ-MDP would give one action per cell of a linear optimum.
+def _staircase(n_cells=8, per_cell=50):
+    """States uniform on [-1, 1] in equal cells, the cell of each and its centre."""
+    states = (np.arange(n_cells * per_cell)[:, None] + 0.5) / (n_cells * per_cell / 2) - 1.0
+    cells = np.floor((states[:, 0] + 1.0) * n_cells / 2).astype(int)
+    return states, cells, -1.0 + (cells + 0.5) * 2 / n_cells
 
-    Per-sample least squares has slope k·var(centre)/var(state) (regression dilution); the
-    cell-mean loss asks only that each cell's mean action meets its target: slope k.
+
+def test_optimal_linear_policy_is_a_fixed_point_with_shifted_targets_and_shrinks_with_nearest():
+    """The policy a = 2s whose cell means the δ-MDP confirms (one action per cell, 2·centre).
+
+    Nearest targets are constant in a cell: least squares on them has the diluted slope
+    2·var(centre)/var(state). Shifted targets add back each sample's deviation from its cell
+    mean, here exactly 2s: the policy is kept.
     """
-    states = (np.arange(400)[:, None] + 0.5) / 200 - 1.0  # uniform on [-1, 1], 50 per cell
-    cells = np.floor((states[:, 0] + 1.0) * 4).astype(int)  # 8 cells of width 0.25
-    centres = -1.0 + (cells + 0.5) / 4
-    targets = 2.0 * centres[:, None]
-    w0 = np.zeros((1, 1))
-    per_sample = project(states, targets, w0, alpha=0.01, lam=0.0, steps=3000)
-    per_cell = project(states, targets, w0, alpha=0.01, lam=0.0, steps=3000, cells=cells)
-    diluted = np.linalg.lstsq(states, targets, rcond=None)[0][0, 0]
-    assert diluted == pytest.approx(2.0 * np.var(centres) / np.var(states[:, 0]), rel=1e-9) and diluted < 1.99
-    assert per_sample.weights[0, 0] == pytest.approx(diluted, abs=1e-4)
-    assert per_cell.weights[0, 0] == pytest.approx(2.0, abs=1e-4)
-    assert per_cell.rmse_after < 1e-4  # every cell mean met exactly
+    states, cells, centres = _staircase()
+    w0 = np.array([[2.0]])
+    actions = states @ w0
+    nearest = 2.0 * centres[:, None]
+    shifted = shifted_targets(nearest, actions, cells)
+    np.testing.assert_allclose(shifted, actions, atol=1e-12)
+    kept = project(states, shifted, w0, alpha=0.01, lam=0.0, steps=3000)
+    assert kept.weights[0, 0] == pytest.approx(2.0, abs=1e-6)
+    diluted = 2.0 * np.var(centres) / np.var(states[:, 0])
+    assert diluted < 1.99
+    shrunk = project(states, nearest, w0, alpha=0.01, lam=0.0, steps=3000)
+    assert shrunk.weights[0, 0] == pytest.approx(diluted, abs=1e-4)
 
 
-def test_cell_mean_loss_is_the_cell_size_weighted_least_squares_on_cell_means():
-    rng = np.random.default_rng(5)
-    phi = rng.normal(size=(120, 3))
-    cells = rng.integers(0, 15, size=120)
-    targets = rng.normal(size=(120, 2))
-    size = np.bincount(cells).astype(float)
-    mean_phi = np.stack([np.bincount(cells, phi[:, k]) for k in range(3)], axis=1) / size[:, None]
-    mean_t = np.stack([np.bincount(cells, targets[:, k]) for k in range(2)], axis=1) / size[:, None]
-    root = np.sqrt(size)[:, None]
-    expected = np.linalg.lstsq(root * mean_phi, root * mean_t, rcond=None)[0]
-    res = project(phi, targets, np.zeros((3, 2)), alpha=0.01, lam=0.0, steps=4000, cells=cells)
-    np.testing.assert_allclose(res.weights, expected, atol=1e-5)
-    residual = mean_phi @ res.weights - mean_t
-    assert res.rmse_after == pytest.approx(np.sqrt(np.sum(size[:, None] * residual**2) / 120), rel=1e-9)
+def test_shifted_targets_by_hand_with_clipping_and_two_action_dimensions():
+    actions = np.array([[0.2, -0.4], [0.6, 0.0], [0.9, 0.5], [-0.5, 0.1]])
+    cells = np.array([0, 0, 1, 0])
+    targets = np.array([[0.5, 0.0], [0.5, 0.0], [0.8, 0.8], [0.5, 0.0]])
+    mean0 = np.array([0.1, -0.1])  # cell 0: mean of rows 0, 1, 3
+    expected = np.array([[0.5 + 0.2 - 0.1, 0.0 - 0.4 + 0.1],
+                         [min(0.5 + 0.6 - 0.1, 0.9), 0.0 + 0.0 + 0.1],
+                         [0.8, 0.8],  # alone in its cell: the target itself
+                         [0.5 - 0.5 - 0.1, 0.0 + 0.1 + 0.1]])
+    got = shifted_targets(targets, actions, cells, -0.9, 0.9)
+    assert mean0.tolist() == pytest.approx(actions[[0, 1, 3]].mean(axis=0).tolist())
+    np.testing.assert_allclose(got, expected, atol=1e-15)
 
 
-def test_cell_mean_loss_with_one_sample_per_cell_is_the_sample_loss_bit_for_bit():
-    rng = np.random.default_rng(6)
-    phi, targets, w0 = rng.normal(size=(60, 2)), rng.normal(size=(60, 1)), rng.normal(size=(2, 1))
-    a = project(phi, targets, w0, 0.01, 0.01, 300, -1.0, 1.0, patience=50)
-    b = project(phi, targets, w0, 0.01, 0.01, 300, -1.0, 1.0, patience=50, cells=np.arange(60)[::-1])
-    np.testing.assert_array_equal(a.weights, b.weights)
-    assert (a.rmse_before, a.rmse_after, a.loss_after) == (b.rmse_before, b.rmse_after, b.loss_after)
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40), st.integers(1, 3), st.integers(1, 6))
+def test_shifted_targets_keep_cell_means_at_the_targets_and_deviations_of_the_policy(seed, n, d, k):
+    rng = np.random.default_rng(seed)
+    cells = rng.integers(0, k, size=n)
+    cells = np.unique(cells, return_inverse=True)[1]  # every label 0..K-1 used
+    actions, targets = rng.normal(size=(n, d)), rng.normal(size=(n, d))
+    got = shifted_targets(targets, actions, cells)  # no box: nothing clipped
+    for c in np.unique(cells):
+        m = cells == c
+        np.testing.assert_allclose(got[m].mean(axis=0), targets[m].mean(axis=0), atol=1e-9)
+        np.testing.assert_allclose(got[m] - targets[m], actions[m] - actions[m].mean(axis=0), atol=1e-9)
 
 
 # ---------------------------------------------------------------------------------------------

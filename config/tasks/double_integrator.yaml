@@ -32,7 +32,7 @@ dpo:
   tie_tolerance: 1.0e-6
   projection_steps: 1000      # Adam steps of the projection at most
   projection_patience: 100    # ... stopping once this many in a row found no lower loss
-  projection_loss: cell_mean   # RMSE over cell-mean residuals, not the thesis's over samples (docs/stochastic.md)
+  projection_targets: shifted  # the cell's optimum plus each sample's deviation from its cell's mean action (docs/stochastic.md)
 pgpe:
   alpha: 1.0
   sigma0: 0.5
@@ -41,5 +41,5 @@ pgpe:
 algorithms:
   dpo: {}
   dpo-linear: {dpo.model: linear}
-  dpo-sample-loss: {dpo.projection_loss: sample}  # the thesis's projection loss, for comparison
+  dpo-nearest: {dpo.projection_targets: nearest}  # the thesis's projection targets, for comparison
   pgpe: {}

@@ -30,7 +30,7 @@ dpo:
   tie_tolerance: 1.0e-6
   projection_steps: 1000      # Adam steps of the projection at most
   projection_patience: 100    # ... stopping once this many in a row found no lower loss
-  projection_loss: sample      # thesis: RMSE over samples; cell_mean: over cell-mean residuals (core/projection.py)
+  projection_targets: nearest  # thesis; shifted: plus each sample's deviation from its cell's mean action (core/projection.py)
 pgpe:
   alpha: 1.0
   sigma0: 0.5

@@ -11,10 +11,10 @@ from .batch import Batch
 from .abstract_mdp import TaskModel
 from .grid import StateGrid
 from .planner import plan
-from .projection import nearest_optimal_targets, project
+from .projection import nearest_optimal_targets, project, shifted_targets
 from .transition_models import TransitionModelConfig, build_abstract_mdp
 
-PROJECTION_LOSSES = ("sample", "cell_mean")
+PROJECTION_TARGETS = ("nearest", "shifted")
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,7 @@ class DPOConfig:
     tie_tolerance: float = 1e-6  # Q within this of the best counts as optimal
     projection_steps: int = 1000
     projection_patience: int = 100  # stop once this many Adam steps in a row found no lower loss
-    projection_loss: str = "sample"  # "sample" (thesis: RMSE over samples) or "cell_mean" (projection.py)
+    projection_targets: str = "nearest"  # "nearest" (thesis) or "shifted" (projection.py)
     max_sweeps: int = 100_000
 
     def __post_init__(self) -> None:
@@ -39,9 +39,9 @@ class DPOConfig:
             raise ValueError(f"dpo.lam must be >= 0, got {self.lam}")
         if self.projection_patience < 1:
             raise ValueError(f"dpo.projection_patience must be >= 1, got {self.projection_patience}")
-        if self.projection_loss not in PROJECTION_LOSSES:
-            raise ValueError(f"dpo.projection_loss must be one of {', '.join(PROJECTION_LOSSES)}, "
-                             f"got {self.projection_loss!r}")
+        if self.projection_targets not in PROJECTION_TARGETS:
+            raise ValueError(f"dpo.projection_targets must be one of {', '.join(PROJECTION_TARGETS)}, "
+                             f"got {self.projection_targets!r}")
         if self.projection_steps < 1:
             raise ValueError(f"dpo.projection_steps must be >= 1, got {self.projection_steps}")
 
@@ -95,11 +95,13 @@ class DPO:
         result = plan(mdp, cfg.gamma, cfg.epsilon, cfg.tie_tolerance, cfg.horizon, cfg.max_sweeps)
         t_plan = lap()
         targets = nearest_optimal_targets(batch.actions, mdp.sample_cell, result.optimal)
+        if cfg.projection_targets == "shifted":
+            targets = shifted_targets(targets, batch.actions, mdp.sample_cell, self.policy.action_low,
+                                      self.policy.action_high)
         t_targets = lap()
         fit = project(self.policy.features(batch.states), targets, self.policy.weights(self.theta), cfg.alpha,
                       cfg.lam, cfg.projection_steps, self.policy.action_low, self.policy.action_high,
-                      cfg.projection_patience,
-                      cells=mdp.sample_cell if cfg.projection_loss == "cell_mean" else None)
+                      cfg.projection_patience)
         self.theta = self.policy.check_theta(self.policy.theta_from_weights(fit.weights))
         t_project = lap()
         per_cell = np.bincount(mdp.sample_cell)

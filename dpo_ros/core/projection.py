@@ -4,6 +4,21 @@ Targets: every sample s in cell X is paired with the optimal action of X
 nearest (Euclidean) to the action the policy took in s — so the new policy
 changes as little as the optimum allows.
 
+Shifted targets (``dpo.projection_targets: shifted``): the nearest optimal
+action plus the sample's own deviation from its cell's mean action,
+t(s) + π(s) − π̄_X, clipped to the action box. The δ-MDP decides one action
+per cell, not how the policy should vary inside a cell; the thesis's targets
+are constant in a cell, so regressing them also pulls the policy's within-cell
+variation to zero — a penalty on every gain the grid resolves, proportional to
+the within-cell spread of the states (regression dilution of a staircase).
+The learner then settles where that shrinkage balances the improvement: on
+the 9 × 9 Double Integrator at θ ≈ [−0.55, −1.23] instead of near the best
+linear [−0.80, −1.72] (docs/stochastic.md). Shifted targets move each cell's
+mean action to the δ-MDP's choice and keep the policy's shape inside the cell,
+so a policy whose cell means are optimal is a fixed point — also for the
+gains on inputs the grid does not resolve, which targets defined by cell
+means alone would leave free.
+
 Regression: θ' minimises  RMSE(clip(φ(s)ᵀW(θ')) − target) + λ‖θ' − θ‖₂
 (Frobenius norm on θ, RMSE over samples of the Euclidean action error) on the
 clipped action the robot would execute: a saturated controller (a turn gain of
@@ -11,17 +26,6 @@ clipped action the robot would execute: a saturated controller (a turn gain of
 targets are executed, hence in-box, actions. Adam with learning rate α runs a
 fixed number of steps from θ — the thesis's gradient-based projection — with a
 straight-through gradient at the clip, and the lowest-loss iterate is kept.
-
-Cell-mean loss (``cells`` given; ``dpo.projection_loss: cell_mean``): the
-residual is averaged over the samples of each cell before the RMSE, i.e. the
-new policy's mean action over a cell's states must meet the cell's target.
-The δ-MDP's answer is one action per cell; the per-sample loss also charges
-the policy for varying inside a cell, Σ_X Σ_{s∈X} ‖π(s) − π̄_X‖², a penalty on
-the gain proportional to the within-cell spread of the states. On a staircase
-of targets a per-sample fit shrinks the slope by var(cell centre) / var(state)
-(regression dilution), and the learner settles where that shrinkage balances
-the improvement: on the 9 × 9 Double Integrator at θ ≈ [−0.55, −1.23] instead of
-near the best linear [−0.80, −1.72] (docs/stochastic.md).
 """
 from __future__ import annotations
 
@@ -50,6 +54,15 @@ def nearest_optimal_targets(actions: np.ndarray, sample_cell: np.ndarray, optima
     return targets
 
 
+def shifted_targets(targets: np.ndarray, actions: np.ndarray, sample_cell: np.ndarray, action_low=-np.inf,
+                    action_high=np.inf) -> np.ndarray:
+    """targets + actions − (mean action of the sample's cell), clipped to the action box."""
+    size = np.bincount(sample_cell).astype(np.float64)
+    mean = np.stack([np.bincount(sample_cell, weights=actions[:, d]) for d in range(actions.shape[1])],
+                    axis=1) / size[:, None]
+    return np.clip(targets + actions - mean[sample_cell], action_low, action_high)
+
+
 @dataclass(frozen=True)
 class ProjectionResult:
     weights: np.ndarray
@@ -59,40 +72,20 @@ class ProjectionResult:
     step_norm: float
 
 
-class _CellMean:
-    """Replaces each sample's residual by the mean residual of its cell (n_X copies of it)."""
-
-    def __init__(self, cells: np.ndarray) -> None:
-        self.cells = np.asarray(cells)
-        self.size = np.bincount(self.cells).astype(np.float64)
-
-    def __call__(self, residual: np.ndarray) -> np.ndarray:
-        sums = np.stack([np.bincount(self.cells, weights=residual[:, d], minlength=len(self.size))
-                         for d in range(residual.shape[1])], axis=1)
-        return (sums / self.size[:, None])[self.cells]
-
-
 def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, alpha: float, lam: float,
-            steps: int, action_low=-np.inf, action_high=np.inf, patience: int | None = None,
-            cells: np.ndarray | None = None) -> ProjectionResult:
+            steps: int, action_low=-np.inf, action_high=np.inf, patience: int | None = None) -> ProjectionResult:
     """Adam on RMSE(clip(ΦW′) − Y) + λ‖W′ − W‖ from W′ = W; returns the lowest-loss iterate (deterministic).
 
     Stops after ``steps`` steps, or earlier once ``patience`` steps in a row
-    found no lower loss: Adam then only oscillates at the scale of α. With
-    ``cells`` (a cell label per sample) the RMSE is over cell-mean residuals,
-    weighted by cell size; ``rmse_*`` then report that RMSE.
+    found no lower loss: Adam then only oscillates at the scale of α.
     """
     n = len(features)
-    cell_mean = None if cells is None else _CellMean(cells)
     beta1, beta2, eps = 0.9, 0.999, 1e-8
     delta = np.zeros_like(weights)
     first_moment, second_moment = np.zeros_like(delta), np.zeros_like(delta)
     best, rmse0, best_step = None, None, 0
     for t in range(steps + 1):
         residual = np.clip(features @ (weights + delta), action_low, action_high) - targets
-        if cell_mean is not None:
-            # Σ_X n_X ‖r̄_X‖² = Σ_s ‖r̄_X(s)‖², and its gradient is Φᵀ r̄ with r̄ broadcast to the samples.
-            residual = cell_mean(residual)
         rmse = float(np.sqrt(np.sum(residual * residual) / n))
         norm = float(np.sqrt(np.sum(delta * delta)))
         loss = rmse + lam * norm

@@ -106,7 +106,7 @@ class PGPEAgent:
 
 
 AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent, "dpo-linear": DPOAgent, "dpo-nav": DPOAgent,
-          "reinforce": ReinforceAgent, "reinforce-star": ReinforceAgent, "pgpe": PGPEAgent}
+          "dpo-nearest": DPOAgent, "reinforce": ReinforceAgent, "reinforce-star": ReinforceAgent, "pgpe": PGPEAgent}
 # Presets the ROS learner may run: deterministic ones only.
 DPO_VARIANTS = tuple(name for name, cls in AGENTS.items() if cls is DPOAgent)
 

@@ -108,7 +108,7 @@ def dpo_config(config: dict, gamma: float, horizon: int | None) -> DPOConfig:
                                   lipschitz_per_dim=None if lip_per_dim is None else tuple(lip_per_dim))
     return DPOConfig(gamma=gamma, alpha=d["alpha"], lam=d["lam"], model=model, horizon=horizon,
                      epsilon=d["epsilon"], tie_tolerance=d["tie_tolerance"], projection_steps=d["projection_steps"],
-                     projection_patience=d["projection_patience"], projection_loss=d["projection_loss"])
+                     projection_patience=d["projection_patience"], projection_targets=d["projection_targets"])
 
 
 def make_dpo(config: dict, setup: TaskSetup) -> DPO:
