@@ -101,3 +101,21 @@ def test_minigolf_optimum_matches_closed_form():
     s1 = (-b + np.sqrt(b * b - 4 * a * c)) / (2 * a)
     expected = -(20 - s1) / 20
     assert minigolf_optimal_return(env) == pytest.approx(expected, abs=2e-3)
+
+
+def test_plot_labels_name_the_grid_and_projection_targets_that_differ_from_the_preset():
+    from dpo_ros.experiments.plots import label_of
+
+    def summary(task, algo, sets=(), drop_targets=False):
+        config = resolve_config(task, algo, sets)
+        if drop_targets:  # a run from before dpo.projection_targets existed
+            del config["dpo"]["projection_targets"]
+        return {"algo": algo, "config": config}
+
+    assert label_of(summary("double-integrator", "dpo")) == "dpo 9×9"
+    assert label_of(summary("double-integrator", "dpo", drop_targets=True)) == "dpo 9×9, nearest targets"
+    assert label_of(summary("double-integrator", "dpo", ["grid.bins=[5,5]", "dpo.projection_targets=nearest"])) \
+        == "dpo 5×5, nearest targets"
+    assert label_of(summary("double-integrator", "dpo-nearest")) == "dpo-nearest 9×9"
+    assert label_of(summary("double-integrator", "pgpe")) == "pgpe"
+    assert label_of(summary("minigolf", "dpo", drop_targets=True)) == "dpo"

@@ -7,6 +7,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from .config import resolve_config
+
 BOOTSTRAP_SAMPLES = 2000
 
 
@@ -30,9 +32,15 @@ def load_summaries(dirs: Sequence[Path]) -> list[dict]:
 
 def label_of(summary: dict) -> str:
     cfg = summary["config"]
-    if summary["algo"].startswith("dpo") and "grid" in cfg and 1 < len(cfg["grid"]["bins"]) <= 3:
-        return f"{summary['algo']} {'×'.join(map(str, cfg['grid']['bins']))}"
-    return summary["algo"]
+    label = summary["algo"]
+    if label.startswith("dpo") and "grid" in cfg and 1 < len(cfg["grid"]["bins"]) <= 3:
+        label = f"{label} {'×'.join(map(str, cfg['grid']['bins']))}"
+    if summary["algo"].startswith("dpo"):
+        # Runs from before the option existed used the thesis's targets; say so where today's preset differs.
+        targets = cfg["dpo"].get("projection_targets", "nearest")
+        if targets != resolve_config(cfg["task"], summary["algo"])["dpo"]["projection_targets"]:
+            label += f", {targets} targets"
+    return label
 
 
 def plot_curves(ax, summaries: list[dict], key: str) -> None:
