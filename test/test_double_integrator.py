@@ -73,8 +73,9 @@ def test_config_presets_and_grid_override():
     assert resolve_config("double-integrator", "pgpe")["pgpe"] == {"alpha": 1.0, "sigma0": 0.5, "rule": "natural"}
     assert resolve_config("double-integrator", "dpo")["dpo"]["projection_targets"] == "shifted"
     assert resolve_config("double-integrator", "dpo-nearest")["dpo"]["projection_targets"] == "nearest"
-    for task in ("minigolf", "robot-adaptation"):
-        assert resolve_config(task, "dpo")["dpo"]["projection_targets"] == "nearest"  # the thesis elsewhere
+    assert resolve_config("minigolf", "dpo")["dpo"]["projection_targets"] == "shifted"
+    assert resolve_config("minigolf", "dpo-nearest")["dpo"]["projection_targets"] == "nearest"
+    assert resolve_config("robot-adaptation", "dpo")["dpo"]["projection_targets"] == "nearest"  # the thesis
     assert resolve_config("double-integrator", "dpo-linear")["dpo"]["model"] == "linear"
 
 

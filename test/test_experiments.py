@@ -118,4 +118,5 @@ def test_plot_labels_name_the_grid_and_projection_targets_that_differ_from_the_p
         == "dpo 5×5, nearest targets"
     assert label_of(summary("double-integrator", "dpo-nearest")) == "dpo-nearest 9×9"
     assert label_of(summary("double-integrator", "pgpe")) == "pgpe"
-    assert label_of(summary("minigolf", "dpo", drop_targets=True)) == "dpo"
+    assert label_of(summary("minigolf", "dpo", drop_targets=True)) == "dpo, nearest targets"
+    assert label_of(summary("robot-adaptation", "dpo", drop_targets=True)) == "dpo"

@@ -34,7 +34,7 @@ dpo:
   tie_tolerance: 1.0e-6
   projection_steps: 1000      # Adam steps of the projection at most
   projection_patience: 100    # ... stopping once this many in a row found no lower loss
-  projection_targets: nearest  # thesis; shifted: plus each sample's deviation from its cell's mean action (core/projection.py)
+  projection_targets: shifted  # the cell's optimum plus each sample's deviation from its cell's mean action (core/projection.py)
 reinforce:
   alpha: 0.05
   log_std: -2.0
@@ -42,5 +42,6 @@ reinforce:
 algorithms:
   dpo: {}
   dpo-interval: {dpo.model: interval, dpo.lipschitz: 0.3}
+  dpo-nearest: {dpo.projection_targets: nearest}  # the thesis's projection targets, for comparison
   reinforce: {}
   reinforce-star: {reinforce.alpha: 0.005, reinforce.log_std: -3.0}
