@@ -19,7 +19,7 @@ import numpy as np
 from .abstract_mdp import AbstractMDP, CellIndex, TaskModel, fictitious_terminal
 from .batch import Batch
 from .grid import StateGrid
-from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, same_cell_pairs
+from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, rows_at, same_cell_pairs
 from .point_models import cell_or_sample_reward, delta_next
 
 MAX_OUTCOMES = 50_000_000
@@ -39,7 +39,7 @@ def build_interval_mdp(batch: Batch, grid: StateGrid, task: TaskModel, lipschitz
         i, j = chunk.left, chunk.right
         rank_to_sample[chunk.right_rank] = j
         centre = delta_next(batch, i, j)
-        radius = lipschitz * np.linalg.norm(batch.states[i] - batch.states[j], axis=1)[:, None]
+        radius = lipschitz * np.linalg.norm(rows_at(batch.states, i) - rows_at(batch.states, j), axis=1)[:, None]
         pair, cols, corner_reward = _box_outcomes(batch, grid, index, task, i, j, centre - radius, centre + radius)
         keys = np.unique(pair * n_cols + cols)  # a successor counts once per fictitious sample
         pair, cols = keys // n_cols, keys % n_cols
@@ -73,7 +73,7 @@ def _box_outcomes(batch, grid, index, task, i, j, lower, upper):
     any_terminal, all_terminal = terminal.any(axis=0), terminal.all(axis=0)
     corner_reward = None
     if task.reward_fn is not None:
-        corner_reward = np.min([task.reward_fn(batch.states[i], batch.actions[j], c) for c in corners], axis=0)
+        corner_reward = np.min([task.reward_fn(rows_at(batch.states, i), rows_at(batch.actions, j), c) for c in corners], axis=0)
     c_low, c_high = grid.coord_ranges(lower, upper)
     span = c_high - c_low
     n_out = np.prod(span + 1, axis=1) * ~all_terminal + any_terminal

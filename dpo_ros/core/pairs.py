@@ -75,6 +75,12 @@ def _chunk(l_order, r_order, l_start, l_count, r_start, r_count, n_pairs, left_i
     return PairChunk(left=left, right=right, segment_starts=block_start, right_rank=right_rank)
 
 
+def rows_at(values: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """values[index] for the per-pair gathers: np.take along axis 0 is 2-3× faster than fancy
+    indexing of (n, d) rows with tens of millions of indices, with identical output."""
+    return np.take(values, index, axis=0)
+
+
 def count_pairs(rows: np.ndarray, cols: np.ndarray, n_cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unique (row, col) pairs with their multiplicity, sorted by row then col."""
     keys = rows.astype(np.int64) * n_cols + cols

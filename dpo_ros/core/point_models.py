@@ -8,7 +8,7 @@ import numpy as np
 from .abstract_mdp import AbstractMDP, CellIndex, TaskModel, fictitious_terminal
 from .batch import Batch
 from .grid import StateGrid
-from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, same_cell_pairs
+from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, rows_at, same_cell_pairs
 
 # next_state(batch, state_sample, action_sample) -> fictitious next states s̃'
 FictitiousNext = Callable[[Batch, np.ndarray, np.ndarray], np.ndarray]
@@ -16,7 +16,7 @@ FictitiousNext = Callable[[Batch, np.ndarray, np.ndarray], np.ndarray]
 
 def delta_next(batch: Batch, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """L_Δ = 0: the state change of sample j applied in state s_i."""
-    return batch.states[i] + (batch.next_states[j] - batch.states[j])
+    return rows_at(batch.states, i) + rows_at(batch.next_states - batch.states, j)
 
 
 def linear_next(a_matrix: np.ndarray) -> FictitiousNext:
@@ -29,7 +29,7 @@ def linear_next(a_matrix: np.ndarray) -> FictitiousNext:
 
     def next_state(batch: Batch, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         moved = batch.states @ a_matrix.T
-        return moved[i] + (batch.next_states - moved)[j]
+        return rows_at(moved, i) + rows_at(batch.next_states - moved, j)
 
     return next_state
 
@@ -71,7 +71,8 @@ def successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, next_state:
         r, c, k = count_pairs(chunk.right_rank, succ, n_cols)
         rows.append(rank_to_sample[r]), cols.append(c), counts.append(k)
         if reward_sum is not None:
-            reward_sum += np.bincount(j, weights=task.reward_fn(batch.states[i], batch.actions[j], ns), minlength=n)
+            reward_sum += np.bincount(j, weights=task.reward_fn(rows_at(batch.states, i), rows_at(batch.actions, j), ns),
+                                      minlength=n)
         n_fictitious += len(i)
     rows, cols, counts = np.concatenate(rows), np.concatenate(cols), np.concatenate(counts)
     order = np.lexsort((cols, rows))

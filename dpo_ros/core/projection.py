@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .pairs import DEFAULT_CHUNK_PAIRS, same_cell_pairs
+from .pairs import DEFAULT_CHUNK_PAIRS, rows_at, same_cell_pairs
 
 
 def nearest_optimal_targets(actions: np.ndarray, sample_cell: np.ndarray, optimal: np.ndarray,
@@ -43,7 +43,7 @@ def nearest_optimal_targets(actions: np.ndarray, sample_cell: np.ndarray, optima
     opt_index = np.flatnonzero(optimal)
     for chunk in same_cell_pairs(sample_cell, sample_cell[opt_index], right_index=opt_index,
                                  chunk_pairs=chunk_pairs):
-        dist = np.sum((actions[chunk.right] - actions[chunk.left]) ** 2, axis=1)
+        dist = np.sum((rows_at(actions, chunk.right) - rows_at(actions, chunk.left)) ** 2, axis=1)
         best = np.minimum.reduceat(dist, chunk.segment_starts)
         seg_len = np.diff(np.append(chunk.segment_starts, len(dist)))
         is_best = dist == np.repeat(best, seg_len)
