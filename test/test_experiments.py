@@ -120,3 +120,14 @@ def test_plot_labels_name_the_grid_and_projection_targets_that_differ_from_the_p
     assert label_of(summary("double-integrator", "pgpe")) == "pgpe"
     assert label_of(summary("minigolf", "dpo", drop_targets=True)) == "dpo, nearest targets"
     assert label_of(summary("robot-adaptation", "dpo", drop_targets=True)) == "dpo"
+
+
+def test_table_prints_a_row_per_run_and_a_dash_for_what_an_older_summary_lacks(tmp_path, capsys):
+    config = resolve_config("double-integrator", "pgpe")
+    summary = {"algo": "pgpe", "config": config, "seeds": [0, 1], "iterations": 120,
+               "summary": {"return_mean_over_iterations": -1.4811, "return_final": -1.3964,
+                           "failures_per_batch_mean": 0.0, "random_actions": 6000000}}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    assert main(["table", str(tmp_path)]) == 0
+    row = capsys.readouterr().out.strip().splitlines()[-1]
+    assert row == "| pgpe | 2 × 120 | -1.481 | -1.396 | – | 0.00 | 6000000 | – |"

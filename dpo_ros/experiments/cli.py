@@ -70,10 +70,13 @@ def _table(args) -> int:
     print("|---|---|---|---|---|---|---|---|")
     for d, s in zip(args.dirs, load_summaries([Path(d) for d in args.dirs])):
         m = s["summary"]
-        recovery = f"{m['recovery']:.2f}" if "recovery" in m else "–"
-        print(f"| {label_of(s)} | {len(s['seeds'])} × {s['iterations']} | {m['return_mean_over_iterations']:.3f} |"
-              f" {m['return_final']:.3f} | {m['return_worst_batch']:.3f} | {m['failures_per_batch_mean']:.2f} |"
-              f" {m['random_actions']} | {recovery} |")
+
+        def cell(key: str, spec: str) -> str:  # summaries of older versions lack some keys
+            return format(m[key], spec) if key in m else "–"
+
+        print(f"| {label_of(s)} | {len(s['seeds'])} × {s['iterations']} | {cell('return_mean_over_iterations', '.3f')} |"
+              f" {cell('return_final', '.3f')} | {cell('return_worst_batch', '.3f')} |"
+              f" {cell('failures_per_batch_mean', '.2f')} | {cell('random_actions', 'd')} | {cell('recovery', '.2f')} |")
     return 0
 
 
