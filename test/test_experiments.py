@@ -131,3 +131,25 @@ def test_table_prints_a_row_per_run_and_a_dash_for_what_an_older_summary_lacks(t
     assert main(["table", str(tmp_path)]) == 0
     row = capsys.readouterr().out.strip().splitlines()[-1]
     assert row == "| pgpe | 2 × 120 | -1.481 | -1.396 | – | 0.00 | 6000000 | – |"
+
+
+def test_evaluate_scores_each_final_theta_on_the_reference_test_episodes(tmp_path, capsys):
+    from dpo_ros.core import LinearPolicy
+    from dpo_ros.experiments.references import (DOUBLE_INTEGRATOR_BEST_LINEAR, TEST_SEED, final_policy_returns,
+                                                linear_policy_return)
+    from dpo_ros.tasks.double_integrator import DoubleIntegrator
+
+    config = resolve_config("double-integrator", "dpo")
+    best, start = DOUBLE_INTEGRATOR_BEST_LINEAR["theta"], config["policy"]["theta0"]
+    summary = {"algo": "dpo", "config": config, "theta_final": [best, start]}
+    env = DoubleIntegrator()
+    policy = LinearPolicy(2, env.action_low, env.action_high)
+    direct = [linear_policy_return(env, policy, np.asarray(t), 20_000, TEST_SEED)[0] for t in (best, start)]
+    got = final_policy_returns(summary, episodes=20_000)
+    np.testing.assert_array_equal(got, direct)
+    assert got[0] > got[1] + 0.5  # the best linear policy against θ₀
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    assert main(["evaluate", str(tmp_path), "--episodes", "20000"]) == 0
+    assert f"per seed {got[0]:.4f}, {got[1]:.4f}" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="double-integrator"):
+        final_policy_returns({"config": resolve_config("minigolf", "dpo"), "theta_final": []})

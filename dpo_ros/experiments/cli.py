@@ -1,4 +1,4 @@
-"""Command line: ``python -m dpo_ros.experiments run|sweep|plot|table|factory`` (also ``dpo-experiment``)."""
+"""Command line: ``python -m dpo_ros.experiments run|sweep|plot|table|evaluate|factory`` (also ``dpo-experiment``)."""
 from __future__ import annotations
 
 import argparse
@@ -7,6 +7,7 @@ from pathlib import Path
 
 from .config import ConfigError, resolve_config
 from .plots import plot_learning_figure, plot_visitation
+from .references import TEST_EPISODES
 from .runner import run_experiment
 
 
@@ -80,6 +81,19 @@ def _table(args) -> int:
     return 0
 
 
+def _evaluate(args) -> int:
+    from .plots import label_of, load_summaries
+    from .references import DOUBLE_INTEGRATOR_BEST_LINEAR, final_policy_returns
+
+    best = DOUBLE_INTEGRATOR_BEST_LINEAR["return"]
+    for s in load_summaries([Path(d) for d in args.dirs]):
+        returns = final_policy_returns(s, args.episodes)
+        print(f"{label_of(s)}: final policy {returns.mean():.4f} over {len(returns)} seeds "
+              f"({100 * (returns.mean() - best) / abs(best):+.1f} % against the best linear {best}); "
+              f"per seed {', '.join(f'{r:.4f}' for r in returns)}")
+    return 0
+
+
 def _factory(args) -> int:
     from ..config_files import config_dir
     from .factory import train_factory_policy, write_factory_policy
@@ -124,6 +138,11 @@ def build_parser() -> argparse.ArgumentParser:
     table = sub.add_parser("table", help="markdown summary table of run directories")
     table.add_argument("dirs", nargs="+")
     table.set_defaults(func=_table)
+    evaluate = sub.add_parser("evaluate", help="Double Integrator: each seed's final θ on the best linear "
+                                               "policy's test episodes (common random numbers)")
+    evaluate.add_argument("dirs", nargs="+")
+    evaluate.add_argument("--episodes", type=int, default=TEST_EPISODES)
+    evaluate.set_defaults(func=_evaluate)
     factory = sub.add_parser("factory", help="train the pre-fault robot policy with PGPE (no fault)")
     factory.add_argument("--seed", type=int, default=0)
     factory.add_argument("--iterations", type=int, default=None, help="default: factory.iterations of the config")

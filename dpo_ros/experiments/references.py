@@ -81,8 +81,11 @@ def lqr_gain(env: DoubleIntegrator) -> np.ndarray:
     return -g * np.linalg.solve(r + g * b.T @ p @ b, b.T @ p @ a)
 
 
+TEST_EPISODES, TEST_SEED = 400_000, 3  # the best linear policy's test episodes: final policies are scored on them too
+
+
 def double_integrator_best_linear(env: DoubleIntegrator, search_episodes: int = 5000, refine_episodes: int = 100_000,
-                                  test_episodes: int = 400_000) -> dict:
+                                  test_episodes: int = TEST_EPISODES) -> dict:
     """Best clip(θ s) by a dense θ grid (common random numbers), refined by Nelder–Mead on more episodes.
 
     Clipping of states and actions makes the Riccati gain only a candidate, so
@@ -97,8 +100,8 @@ def double_integrator_best_linear(env: DoubleIntegrator, search_episodes: int = 
     fit = minimize(lambda th: -linear_policy_return(env, policy, th.reshape(1, 2), refine_episodes, seed=2)[0],
                    start.reshape(-1), method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-5})
     best = fit.x.reshape(1, 2)
-    value, se = linear_policy_return(env, policy, best, test_episodes, seed=3)
-    lqr_value, lqr_se = linear_policy_return(env, policy, lqr, test_episodes, seed=3)
+    value, se = linear_policy_return(env, policy, best, test_episodes, seed=TEST_SEED)
+    lqr_value, lqr_se = linear_policy_return(env, policy, lqr, test_episodes, seed=TEST_SEED)
     return {"theta": best.tolist(), "return": value, "se": se, "lqr_theta": lqr.tolist(), "lqr_return": lqr_value,
             "lqr_se": lqr_se}
 
@@ -107,6 +110,18 @@ def double_integrator_best_linear(env: DoubleIntegrator, search_episodes: int = 
 # plots need not recompute it; test_double_integrator checks it against a cheaper recomputation.
 # The Riccati gain [[-0.8073, -1.7345]] scores −1.38606 on the same test noise: clipping barely matters.
 DOUBLE_INTEGRATOR_BEST_LINEAR = {"theta": [[-0.8006, -1.7245]], "return": -1.3860, "se": 0.0012}
+
+
+def final_policy_returns(summary: dict, episodes: int = TEST_EPISODES) -> np.ndarray:
+    """Return of each seed's final θ of a Double Integrator run on the best linear policy's test
+    episodes (common random numbers): comparable with its −1.386 without the noise of a batch."""
+    config = summary["config"]
+    if config["task"] != "double-integrator":
+        raise ValueError(f"final-policy returns are defined for double-integrator runs, not {config['task']!r}")
+    env = DoubleIntegrator(DoubleIntegratorConfig(**config["env"]))
+    policy = LinearPolicy(env.state_dim, env.action_low, env.action_high)
+    return np.array([linear_policy_return(env, policy, policy.check_theta(theta), episodes, TEST_SEED)[0]
+                     for theta in summary["theta_final"]])
 
 
 def task_references(config: dict) -> dict:
