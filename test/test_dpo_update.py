@@ -46,6 +46,30 @@ def test_update_is_bit_identical_for_equal_inputs(model, lipschitz):
     assert np.array_equal(dpo_a.update(batch2)[0], dpo_b.update(batch2)[0])
 
 
+def test_shifted_targets_reach_the_projection_through_the_config():
+    """DPO.update with projection_targets='shifted' fits the shifted targets of its own plan."""
+    from dpo_ros.core.abstract_mdp import CellIndex
+    from dpo_ros.core.planner import plan
+    from dpo_ros.core.point_models import build_point_mdp
+    from dpo_ros.core.projection import nearest_optimal_targets, project, shifted_targets
+
+    batch = minigolf_batch()
+    env, policy, nearest = minigolf_dpo()
+    shifted = DPO(policy, THETA0, StateGrid([12], [0.0], [20.0], sink=True),
+                  dataclasses.replace(nearest.config, projection_targets="shifted"), env.task_model())
+    theta_shifted, _ = shifted.update(batch)
+    theta_nearest, _ = nearest.update(batch)
+    mdp = build_point_mdp(batch, shifted.grid, env.task_model())
+    result = plan(mdp, 0.99, 1e-7, 1e-6)
+    targets = shifted_targets(nearest_optimal_targets(batch.actions, mdp.sample_cell, result.optimal), batch.actions,
+                              CellIndex(batch, shifted.grid).sample_cell, policy.action_low, policy.action_high)
+    cfg = shifted.config
+    fit = project(policy.features(batch.states), targets, policy.weights(THETA0), cfg.alpha, cfg.lam,
+                  cfg.projection_steps, policy.action_low, policy.action_high, cfg.projection_patience)
+    np.testing.assert_array_equal(theta_shifted, policy.theta_from_weights(fit.weights))
+    assert not np.allclose(theta_shifted, theta_nearest, atol=1e-3)
+
+
 def test_update_shapes_and_report_on_minigolf():
     batch = minigolf_batch()
     _, policy, dpo = minigolf_dpo()
