@@ -83,11 +83,11 @@ def _table(args) -> int:
 
 def _evaluate(args) -> int:
     from .plots import label_of, load_summaries
-    from .references import DOUBLE_INTEGRATOR_BEST_LINEAR, final_policy_returns
+    from .references import final_policy_returns, task_references
 
-    best = DOUBLE_INTEGRATOR_BEST_LINEAR["return"]
     for s in load_summaries([Path(d) for d in args.dirs]):
         returns = final_policy_returns(s, args.episodes)
+        best = task_references(s["config"])["best linear policy"][0]  # recomputed for a non-default task
         print(f"{label_of(s)}: final policy {returns.mean():.4f} over {len(returns)} seeds "
               f"({100 * (returns.mean() - best) / abs(best):+.1f} % against the best linear {best}); "
               f"per seed {', '.join(f'{r:.4f}' for r in returns)}")

@@ -33,13 +33,14 @@ def load_summaries(dirs: Sequence[Path]) -> list[dict]:
 def label_of(summary: dict) -> str:
     cfg = summary["config"]
     label = summary["algo"]
-    if label.startswith("dpo") and "grid" in cfg and 1 < len(cfg["grid"]["bins"]) <= 3:
+    if not label.startswith("dpo"):
+        return label
+    if "grid" in cfg and 1 < len(cfg["grid"]["bins"]) <= 3:
         label = f"{label} {'×'.join(map(str, cfg['grid']['bins']))}"
-    if summary["algo"].startswith("dpo"):
-        # Runs from before the option existed used the thesis's targets; say so where today's preset differs.
-        targets = cfg["dpo"].get("projection_targets", "nearest")
-        if targets != resolve_config(cfg["task"], summary["algo"])["dpo"]["projection_targets"]:
-            label += f", {targets} targets"
+    # Runs from before the option existed used the thesis's targets; say so where today's preset differs.
+    targets = cfg["dpo"].get("projection_targets", "nearest")
+    if targets != resolve_config(cfg["task"], summary["algo"])["dpo"]["projection_targets"]:
+        label += f", {targets} targets"
     return label
 
 
