@@ -54,3 +54,18 @@ def test_bringup_refuses_a_randomised_algorithm(tmp_path, capsys):
         main(["robot-adaptation", "--algo", "pgpe", "--out", str(tmp_path / "run")])
     assert stop.value.code == 2 and "invalid choice: 'pgpe'" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("offset", [20.0, -35.0])
+def test_compass_corrected_theta_on_the_faulty_robot_returns_the_prefault_return(offset):
+    # Known answer: the corrected θ sees the rotated compass rotated back, so on the same episodes it
+    # scores what the factory θ scored before the fault (to rounding), and the faulty factory θ does not.
+    from dpo_ros.experiments.references import compass_corrected_theta, robot_policy_return
+    from dpo_ros.experiments.setups import load_factory_theta
+
+    theta = load_factory_theta()
+    healthy = robot_policy_return(theta, {"compass_offset_deg": 0.0}, 3, 2, 150)
+    fixed = robot_policy_return(compass_corrected_theta(theta, offset), {"compass_offset_deg": offset}, 3, 2, 150)
+    faulty = robot_policy_return(theta, {"compass_offset_deg": offset}, 3, 2, 150)
+    assert fixed == pytest.approx(healthy, abs=1e-6)
+    assert abs(faulty - healthy) > 0.05

@@ -57,6 +57,23 @@ def robot_policy_return(theta: np.ndarray, world_config: dict, seed: int, episod
     return total / episodes
 
 
+def compass_corrected_theta(theta: np.ndarray, offset_deg: float) -> np.ndarray:
+    """The exact fix of a compass offset for a robot policy: its two compass columns rotated back.
+
+    Under the fault the compass reads R(offset)·c for the true (cos, sin) c, so
+    θ with its compass block multiplied by R(−offset) acts on the faulty robot
+    exactly as θ acts on the healthy one: the policy a full recovery means.
+    """
+    from sim_bridge.world import OBSERVATION_NAMES
+
+    cols = [OBSERVATION_NAMES.index("compass_cos"), OBSERVATION_NAMES.index("compass_sin")]
+    a = np.deg2rad(-offset_deg)
+    rotation = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    corrected = np.array(theta, float)
+    corrected[:, cols] = corrected[:, cols] @ rotation
+    return corrected
+
+
 def linear_policy_return(env, policy, theta: np.ndarray, episodes: int, seed: int) -> tuple[float, float]:
     """Mean discounted return of clip(θ s) over ``episodes`` and its standard error.
 
