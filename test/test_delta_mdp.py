@@ -244,7 +244,7 @@ def test_point_mdp_matches_brute_force_and_is_chunk_invariant(seed, n, dim, bins
 
 
 def test_chunk_budget_smaller_than_a_cell_still_correct():
-    # one cell of 6 samples = 36 pairs, budget 5: the cell is one oversized chunk
+    # one cell of 6 samples = 36 pairs, budget 5: each chunk is one left sample with its 6 partners
     rng = np.random.default_rng(3)
     batch = random_batch(rng, 6, 1, terminal_rate=0.0, spread=0.9)
     grid = StateGrid([1], [0.0], [1.0], sink=True)
@@ -252,6 +252,38 @@ def test_chunk_budget_smaller_than_a_cell_still_correct():
     b = build_point_mdp(batch, grid, TaskModel())
     np.testing.assert_array_equal(a.prob_low, b.prob_low)
     assert a.n_fictitious == 36
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 60), budget=st.integers(1, 400))
+def test_pair_chunks_cover_every_same_cell_pair_once_within_the_budget(seed, n, budget):
+    # A cell bigger than the budget is split by left samples: every pair still appears exactly once,
+    # each left sample's partners stay together (the targets' per-sample minimum needs that), and a
+    # chunk exceeds the budget only when one left sample alone has more partners.
+    rng = np.random.default_rng(seed)
+    cells = rng.integers(0, 3, n)
+    seen = []
+    for chunk in same_cell_pairs(cells, cells, chunk_pairs=budget):
+        assert len(chunk.left) <= max(budget, int(np.bincount(cells).max()))
+        starts = np.append(chunk.segment_starts, len(chunk.left))
+        for a, b in zip(starts[:-1], starts[1:]):
+            assert np.all(chunk.left[a:b] == chunk.left[a])
+            assert sorted(chunk.right[a:b]) == sorted(np.flatnonzero(cells == cells[chunk.left[a]]))
+        seen += list(zip(chunk.left.tolist(), chunk.right.tolist()))
+    expected = [(i, j) for i in range(n) for j in range(n) if cells[i] == cells[j]]
+    assert sorted(seen) == expected
+
+
+def test_split_cell_gives_bit_identical_counts_and_rewards():
+    # 40 samples in one cell, budget 100: units of 2 left samples, most starting mid-cell — a per-chunk
+    # partial sum added to the running one would round differently from one sequential pass.
+    rng = np.random.default_rng(11)
+    batch = random_batch(rng, 40, 1, terminal_rate=0.0, spread=0.9)
+    grid = StateGrid([1], [0.0], [1.0], sink=True)
+    task = TaskModel(reward_fn=lambda s, a, s2: np.sin(7 * s2[:, 0]) * a[:, 0] + s[:, 0] / 3)
+    whole, split = (build_point_mdp(batch, grid, task, chunk_pairs=c) for c in (DEFAULT_CHUNK_PAIRS, 100))
+    for name in ("rows", "cols", "prob_low", "reward"):
+        np.testing.assert_array_equal(getattr(split, name), getattr(whole, name), err_msg=name)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ import numpy as np
 from .abstract_mdp import AbstractMDP, CellIndex, TaskModel, fictitious_terminal
 from .batch import Batch
 from .grid import StateGrid
-from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, rows_at, same_cell_pairs
+from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, merge_counts, rows_at, same_cell_pairs
 from .point_models import cell_or_sample_reward, delta_next
 
 MAX_OUTCOMES = 50_000_000
@@ -50,12 +50,10 @@ def build_interval_mdp(batch: Batch, grid: StateGrid, task: TaskModel, lipschitz
         for part in (high_parts[-1], low_parts[-1]):
             part[0][:] = rank_to_sample[part[0]]
         if reward_sum is not None:
-            reward_sum += np.bincount(j, weights=corner_reward, minlength=n)
+            np.add.at(reward_sum, j, corner_reward)  # sequential: chunking cannot change the sum (point_models)
         n_fictitious += len(i)
-    rows, cols, high = (np.concatenate(x) for x in zip(*high_parts))
-    low_rows, low_cols, low_counts = (np.concatenate(x) for x in zip(*low_parts))
-    order = np.lexsort((cols, rows))
-    rows, cols, high = rows[order], cols[order], high[order]
+    rows, cols, high = merge_counts(*(np.concatenate(x) for x in zip(*high_parts)), n_cols)
+    low_rows, low_cols, low_counts = merge_counts(*(np.concatenate(x) for x in zip(*low_parts)), n_cols)
     keys = rows * n_cols + cols
     low = np.zeros_like(high)
     low[np.searchsorted(keys, low_rows * n_cols + low_cols)] = low_counts

@@ -38,10 +38,14 @@ def _groups(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def same_cell_pairs(left_cells: np.ndarray, right_cells: np.ndarray, left_index: np.ndarray | None = None,
                     right_index: np.ndarray | None = None,
                     chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> Iterator[PairChunk]:
-    """Yield all (l, r) with left_cells[l] == right_cells[r], chunked by whole cells.
+    """Yield all (l, r) with left_cells[l] == right_cells[r], in chunks of about ``chunk_pairs`` pairs.
 
-    ``left_index``/``right_index`` map positions to sample ids (default: identity).
-    Cells present on the left but absent on the right produce no pairs.
+    A chunk holds whole left samples, each with all its right partners; a cell
+    with more pairs than the budget is split between chunks by its left samples
+    (a coarse grid can put thousands of samples in one cell: 7,633² pairs are
+    58 M, several GB at once). ``left_index``/``right_index`` map positions to
+    sample ids (default: identity). Cells present on the left but absent on the
+    right produce no pairs.
     """
     left_index = np.arange(len(left_cells)) if left_index is None else np.asarray(left_index)
     right_index = np.arange(len(right_cells)) if right_index is None else np.asarray(right_index)
@@ -50,15 +54,23 @@ def same_cell_pairs(left_cells: np.ndarray, right_cells: np.ndarray, left_index:
     common, l_pos, r_pos = np.intersect1d(l_cells, r_cells, assume_unique=True, return_indices=True)
     l_start, l_count = l_groups[l_pos, 0], l_groups[l_pos, 1]
     r_start, r_count = r_groups[r_pos, 0], r_groups[r_pos, 1]
-    n_pairs = l_count * r_count
+    # Work units: runs of at most `per_unit` left samples of one cell.
+    per_unit = np.minimum(l_count, np.maximum(1, chunk_pairs // r_count))
+    n_units = -(-l_count // per_unit)
+    unit_cell = np.repeat(np.arange(len(common)), n_units)
+    unit_rank = np.arange(len(unit_cell)) - np.repeat(np.cumsum(n_units) - n_units, n_units)
+    offset = unit_rank * per_unit[unit_cell]
+    u_count = np.minimum(per_unit[unit_cell], l_count[unit_cell] - offset)
+    u_start, u_r_start, u_r_count = l_start[unit_cell] + offset, r_start[unit_cell], r_count[unit_cell]
+    n_pairs = u_count * u_r_count
     cumulative = np.cumsum(n_pairs)
     first = 0
-    while first < len(common):
-        # Whole cells per chunk, at least one even if it alone exceeds the budget.
+    while first < len(n_pairs):
+        # Whole units per chunk, at least one even if it alone exceeds the budget (one left sample's partners).
         budget_end = (cumulative[first - 1] if first else 0) + chunk_pairs
         last = max(first + 1, int(np.searchsorted(cumulative, budget_end, side="right")))
         sl = slice(first, last)
-        yield _chunk(l_order, r_order, l_start[sl], l_count[sl], r_start[sl], r_count[sl], n_pairs[sl],
+        yield _chunk(l_order, r_order, u_start[sl], u_count[sl], u_r_start[sl], u_r_count[sl], n_pairs[sl],
                      left_index, right_index)
         first = last
 
@@ -93,3 +105,10 @@ def count_pairs(rows: np.ndarray, cols: np.ndarray, n_cols: int) -> tuple[np.nda
     else:
         uniq, counts = np.unique(keys, return_counts=True)
     return uniq // n_cols, uniq % n_cols, counts.astype(np.float64)
+
+
+def merge_counts(rows: np.ndarray, cols: np.ndarray, counts: np.ndarray, n_cols: int):
+    """Sum the counts of equal (row, col) entries — a cell split between chunks yields one per chunk —
+    and sort by row then col."""
+    keys, inverse = np.unique(rows.astype(np.int64) * n_cols + cols, return_inverse=True)
+    return keys // n_cols, keys % n_cols, np.bincount(inverse.ravel(), weights=counts, minlength=len(keys))

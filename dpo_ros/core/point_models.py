@@ -8,7 +8,7 @@ import numpy as np
 from .abstract_mdp import AbstractMDP, CellIndex, TaskModel, fictitious_terminal
 from .batch import Batch
 from .grid import StateGrid
-from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, rows_at, same_cell_pairs
+from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, merge_counts, rows_at, same_cell_pairs
 
 # next_state(batch, state_sample, action_sample) -> fictitious next states s̃'
 FictitiousNext = Callable[[Batch, np.ndarray, np.ndarray], np.ndarray]
@@ -71,12 +71,12 @@ def successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, next_state:
         r, c, k = count_pairs(chunk.right_rank, succ, n_cols)
         rows.append(rank_to_sample[r]), cols.append(c), counts.append(k)
         if reward_sum is not None:
-            reward_sum += np.bincount(j, weights=task.reward_fn(rows_at(batch.states, i), rows_at(batch.actions, j), ns),
-                                      minlength=n)
+            # Sequential in pair order (unlike adding a per-chunk bincount), so a cell split between
+            # chunks sums its rewards exactly as in one piece.
+            np.add.at(reward_sum, j, task.reward_fn(rows_at(batch.states, i), rows_at(batch.actions, j), ns))
         n_fictitious += len(i)
-    rows, cols, counts = np.concatenate(rows), np.concatenate(cols), np.concatenate(counts)
-    order = np.lexsort((cols, rows))
-    return index, rows[order], cols[order], counts[order], reward_sum, n_fictitious
+    rows, cols, counts = merge_counts(np.concatenate(rows), np.concatenate(cols), np.concatenate(counts), n_cols)
+    return index, rows, cols, counts, reward_sum, n_fictitious
 
 
 def build_point_mdp(batch: Batch, grid: StateGrid, task: TaskModel, next_state: FictitiousNext = delta_next,
