@@ -11,7 +11,7 @@ import sys
 def _update(args) -> None:
     from . import update_timing
 
-    update_timing.run(args.task, args.repeats, args.warmup)
+    update_timing.run(args.task, args.repeats, args.warmup, args.set)
 
 
 def _world(args) -> None:
@@ -39,6 +39,8 @@ def main(argv=None) -> int:
     update.add_argument("--task", default="minigolf")
     update.add_argument("--repeats", type=int, default=7)
     update.add_argument("--warmup", type=int, default=20, help="DPO updates before the second recorded batch")
+    update.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="config override, as for the experiment runner (e.g. --set 'grid.bins=[3,3]')")
     world = sub.add_parser("world", help="World.step against bare mujoco.mj_step")
     world.add_argument("--steps", type=int, default=20_000)
     ros = sub.add_parser("ros", help="lockstep steps/s vs a bare ping-pong, realtime latency")

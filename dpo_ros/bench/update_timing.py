@@ -1,6 +1,7 @@
 """Median DPO.update time per phase on recorded batches, against a same-size numpy yardstick."""
 from __future__ import annotations
 
+import resource
 import time
 
 import numpy as np
@@ -11,9 +12,9 @@ from ..experiments.runner import seed_streams
 from ..experiments.setups import make_dpo, task_setup
 
 
-def recorded_batches(task: str, warmup_updates: int, seed: int = 0):
+def recorded_batches(task: str, warmup_updates: int, seed: int = 0, overrides: tuple = ()):
     """The batch of the initial policy and the batch after ``warmup_updates`` DPO updates."""
-    config = resolve_config(task, "dpo")
+    config = resolve_config(task, "dpo", list(overrides))
     setup = task_setup(config, seed)
     agent = DPOAgent(config, setup)
     env_rng, algo_rng = seed_streams(seed)
@@ -52,8 +53,8 @@ def _argsort_seconds(n: int, repeats: int) -> float:
     return float(np.median(times))
 
 
-def run(task: str, repeats: int = 7, warmup_updates: int = 20) -> dict:
-    config, setup, batches = recorded_batches(task, warmup_updates)
+def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple = ()) -> dict:
+    config, setup, batches = recorded_batches(task, warmup_updates, overrides=overrides)
     results = {}
     for name, (batch, theta) in batches.items():
         r = time_update(config, setup, batch, theta, repeats)
@@ -61,5 +62,10 @@ def run(task: str, repeats: int = 7, warmup_updates: int = 20) -> dict:
         phases = "  ".join(f"{k} {v:7.2f}" for k, v in r["median_ms"].items())
         print(f"{task} {name}: {r['samples']} samples, {r['cells']} cells, {r['fictitious']} fictitious samples | "
               f"median ms: {phases} | numpy argsort of the same size {r['argsort_same_size_ms']:.2f} ms "
-              f"(update / argsort = {r['ratio_to_argsort']:.1f})", flush=True)
+              f"(update / argsort = {r['ratio_to_argsort']:.1f}) | process peak RSS so far {_peak_rss_gb():.2f} GB",
+              flush=True)
     return results
+
+
+def _peak_rss_gb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kilobytes on Linux

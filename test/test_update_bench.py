@@ -1,0 +1,19 @@
+"""The update benchmark times the batches it says, with the config overrides it is given."""
+import pytest
+
+from dpo_ros.bench.update_timing import run
+
+
+def test_update_bench_applies_overrides_and_reports_both_batches():
+    coarse = run("minigolf", repeats=1, warmup_updates=1, overrides=["grid.bins=[2]", "batch.episodes=30"])
+    assert set(coarse) == {"iteration 0", "iteration 1"}
+    for r in coarse.values():
+        assert r["cells"] <= 2  # the override reached the grid: the default has 12 bins
+        assert r["median_ms"]["total"] > 0 and r["ratio_to_argsort"] > 0
+        # Σ k² over cells of at most 2 cells: at least half the square of the batch size
+        assert r["fictitious"] >= r["samples"] ** 2 / 2
+
+
+def test_update_bench_rejects_an_unknown_override():
+    with pytest.raises((KeyError, ValueError)):
+        run("minigolf", repeats=1, warmup_updates=1, overrides=["grid.nonexistent=3"])
