@@ -177,6 +177,19 @@ def test_mle_mdp_rows_are_distributions_within_the_bounds():
     assert set(report["seconds"]) >= {"fictitious", "solve"}
 
 
+def test_parallel_solve_gives_the_same_rows_as_one_process():
+    # Several groups need the solver (a small group budget splits the cells); two worker processes,
+    # largest problems first, must return every cell's rows bit for bit as one process does.
+    batch, grid = linear_batch(noise=0.1), StateGrid([5, 5], [-1, -1], [1, 1])
+    one, two = (build_mle_mdp(batch, grid, TaskModel(), linear_next(A_TRUE), [0.0, 10.0], group_variables=200,
+                              workers=w) for w in (1, 2))
+    assert one.diagnostics["mle"]["problems"] > 2
+    for name in ("rows", "cols", "prob_low"):
+        np.testing.assert_array_equal(getattr(two, name), getattr(one, name), err_msg=name)
+    for key in ("solver_cells", "failed_cells", "problems", "max_violation"):
+        assert two.diagnostics["mle"][key] == one.diagnostics["mle"][key]
+
+
 def test_mle_refuses_terminal_transitions():
     batch = linear_batch()
     batch = Batch.from_arrays(batch.states, batch.actions, batch.rewards, batch.next_states,
@@ -188,7 +201,8 @@ def test_mle_refuses_terminal_transitions():
 
 @pytest.mark.parametrize("kwargs, match", [({"name": "linear"}, "a_matrix"),
                                            ({"name": "mle", "a_matrix": "guess"}, "estimate"),
-                                           ({"name": "mle", "lipschitz_per_dim": (-1.0, 1.0)}, ">= 0")])
+                                           ({"name": "mle", "lipschitz_per_dim": (-1.0, 1.0)}, ">= 0"),
+                                           ({"name": "mle", "solver_workers": 0}, "solver_workers")])
 def test_model_config_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
         TransitionModelConfig(**kwargs)

@@ -17,3 +17,15 @@ def test_update_bench_applies_overrides_and_reports_both_batches():
 def test_update_bench_rejects_an_unknown_override():
     with pytest.raises((KeyError, ValueError)):
         run("minigolf", repeats=1, warmup_updates=1, overrides=["grid.nonexistent=3"])
+
+
+def test_parallel_solver_comparison_only_for_the_mle_model(monkeypatch):
+    from dpo_ros.bench import update_timing
+    from dpo_ros.experiments.config import resolve_config
+
+    monkeypatch.setattr(update_timing.os, "sched_getaffinity", lambda pid: {0, 1, 2})
+    parallel = update_timing._parallel_solver_config(resolve_config("double-integrator", "dpo"))
+    assert parallel["dpo"]["solver_workers"] == 3 and parallel["dpo"]["model"] == "mle"
+    assert update_timing._parallel_solver_config(resolve_config("minigolf", "dpo")) is None
+    monkeypatch.setattr(update_timing.os, "sched_getaffinity", lambda pid: {0})
+    assert update_timing._parallel_solver_config(resolve_config("double-integrator", "dpo")) is None

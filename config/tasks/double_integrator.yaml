@@ -27,6 +27,7 @@ dpo:
   a_matrix: [[1.0, 1.0], [0.0, 1.0]]
   # L_d = |B_d| / σ_d (A.5 with eq. 4.28): B = [0, τ/m], σ = ν = 0.1. null leaves a dimension unconstrained.
   lipschitz_per_dim: [0.0, 10.0]
+  solver_workers: 1  # processes solving the MLE's per-cell problems: the same result with any number
   lipschitz: 0.0
   epsilon: 1.0e-7
   tie_tolerance: 1.0e-6

@@ -1,6 +1,7 @@
 """Median DPO.update time per phase on recorded batches, against a same-size numpy yardstick."""
 from __future__ import annotations
 
+import os
 import resource
 import time
 
@@ -55,6 +56,7 @@ def _argsort_seconds(n: int, repeats: int) -> float:
 
 def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple = ()) -> dict:
     config, setup, batches = recorded_batches(task, warmup_updates, overrides=overrides)
+    parallel = _parallel_solver_config(config)
     results = {}
     for name, (batch, theta) in batches.items():
         r = time_update(config, setup, batch, theta, repeats)
@@ -64,7 +66,24 @@ def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple 
               f"median ms: {phases} | numpy argsort of the same size {r['argsort_same_size_ms']:.2f} ms "
               f"(update / argsort = {r['ratio_to_argsort']:.1f}) | process peak RSS so far {_peak_rss_gb():.2f} GB",
               flush=True)
+        if parallel is not None:
+            time_update(parallel, setup, batch, theta, 1)  # untimed: starts the solver's worker processes
+            p = time_update(parallel, setup, batch, theta, repeats)
+            r["parallel_solver"] = p
+            w, one, many = parallel["dpo"]["solver_workers"], r["median_ms"], p["median_ms"]
+            print(f"{task} {name}, MLE solved by {w} processes: total {many['total']:.2f} ms, solve "
+                  f"{many['model.solve']:.2f} ms — {one['total'] / many['total']:.2f}× the one-process update "
+                  f"({one['model.solve'] / many['model.solve']:.2f}× its solve), same run", flush=True)
     return results
+
+
+def _parallel_solver_config(config: dict):
+    """The config with one solver process per core, if the task's model is the MLE and there are cores
+    to spare; None otherwise."""
+    cores = len(os.sched_getaffinity(0))
+    if config["dpo"]["model"] != "mle" or cores < 2 or config["dpo"].get("solver_workers", 1) != 1:
+        return None
+    return {**config, "dpo": {**config["dpo"], "solver_workers": cores}}
 
 
 def _peak_rss_gb() -> float:

@@ -44,7 +44,9 @@ Formulation decisions:
 - The problem separates by cell. Cells whose empirical estimate already meets
   every constraint are optimal as they are (it is the unconstrained optimum)
   and skip the solver; the rest are solved in groups of whole cells, one
-  block-diagonal cvxpy problem per group (fewer compilations). A group the
+  block-diagonal cvxpy problem per group (fewer compilations), in ``workers``
+  processes when asked (largest problems first; the results do not depend on
+  where a problem was solved). A group the
   solver fails on is re-solved cell by cell; a cell that still fails falls back
   to its empirical estimate (eq. 4.12) and is counted in ``MLEReport``.
 - Terminal successors have no bin in any dimension, so the per-dimension
@@ -52,8 +54,11 @@ Formulation decisions:
 """
 from __future__ import annotations
 
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 from typing import Optional, Sequence
 
 import cvxpy as cp
@@ -273,19 +278,26 @@ def _ranges(lengths: np.ndarray) -> np.ndarray:
     return np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
 
 
-def _solve_group(program: _Program, matrices, cells: np.ndarray, attempt: int) -> Optional[tuple]:
-    """One cvxpy/Clarabel problem over whole cells: (variable ids, values), or None if the solver failed."""
+def _group_problem(program: _Program, matrices, cells: np.ndarray, attempt: int) -> tuple:
+    """The data of one cvxpy/Clarabel problem over whole cells, picklable for a worker process:
+    (variable ids, number of y variables, their frequencies, [(matrix, rhs, is equality)], attempt)."""
     a_eq, b_eq, eq_cell, a_le, b_le, le_cell, var_cell = matrices
     var = np.flatnonzero(np.isin(var_cell, cells))
     n_y = int(np.searchsorted(var, program.n_y))  # the y variables come first
     freq = program.cells.freq[program.entries[var[:n_y]]]
-    x = cp.Variable(len(var))
-    constraints = []
+    blocks = []
     for mat, rhs, row_cell, equality in ((a_eq, b_eq, eq_cell, True), (a_le, b_le, le_cell, False)):
         rows = np.flatnonzero(np.isin(row_cell, cells))
         if len(rows):
-            expr = mat[rows][:, var] @ x
-            constraints.append(expr == rhs[rows] if equality else expr <= rhs[rows])
+            blocks.append((mat[rows][:, var], rhs[rows], equality))
+    return var, n_y, freq, blocks, attempt
+
+
+def _solve_problem(problem: tuple) -> Optional[np.ndarray]:
+    """The variables' values, or None if the solver failed."""
+    var, n_y, freq, blocks, attempt = problem
+    x = cp.Variable(len(var))
+    constraints = [mat @ x == rhs if equality else mat @ x <= rhs for mat, rhs, equality in blocks]
     options, ridge = ATTEMPTS[attempt]
     objective = -freq @ cp.log(x[:n_y])
     if ridge:
@@ -297,7 +309,24 @@ def _solve_group(program: _Program, matrices, cells: np.ndarray, attempt: int) -
         return None
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
         return None
-    return var, x.value
+    return x.value
+
+
+@lru_cache(maxsize=None)
+def _solver_pool(workers: int) -> ProcessPoolExecutor:
+    # One pool per process for its lifetime: starting workers (and importing cvxpy there) costs ~1 s.
+    # "spawn": a forked copy of a process with ROS or BLAS threads running is not safe.
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+def _solve_problems(problems: list[tuple], workers: int) -> list[Optional[np.ndarray]]:
+    """Every problem solved, in order; with workers > 1 in parallel, largest first (the few biggest
+    cells dominate the solve). Each problem is solved the same way in any process: same results."""
+    if workers <= 1 or len(problems) <= 1:
+        return [_solve_problem(p) for p in problems]
+    order = sorted(range(len(problems)), key=lambda k: -len(problems[k][0]))
+    solved = dict(zip(order, _solver_pool(workers).map(_solve_problem, [problems[k] for k in order])))
+    return [solved[k] for k in range(len(problems))]
 
 
 def _recover(program: _Program, x: np.ndarray, accepted: np.ndarray):
@@ -354,8 +383,8 @@ def _merged(rows, outcomes, prob, n_outcomes: int):
 
 def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, outcomes: np.ndarray,
               counts: np.ndarray, bins: Sequence[int], lipschitz: Optional[Sequence[Optional[float]]],
-              group_variables: int = DEFAULT_GROUP_VARIABLES) -> MLESolution:
-    """Constrained MLE of every cell's rows.
+              group_variables: int = DEFAULT_GROUP_VARIABLES, workers: int = 1) -> MLESolution:
+    """Constrained MLE of every cell's rows; ``workers`` processes solve the cells' problems.
 
     ``rows``, ``outcomes``, ``counts``: the observed (abstract action, flat grid
     id of the successor, count) entries; ``bins``: the grid shape;
@@ -388,15 +417,16 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
     sizes = np.bincount(matrices[-1], minlength=cells.n_cells)[needs_solver]
     pending = _groups(needs_solver, sizes, group_variables)
     while pending:
-        retry = []
+        retry, round_problems = [], []
         for group in pending:
             attempts[group] += len(group) == 1
-            result = _solve_group(program, matrices, group, max(attempts[group[0]] - 1, 0))
-            problems += 1
-            if result is None:
+            round_problems.append(_group_problem(program, matrices, group, max(attempts[group[0]] - 1, 0)))
+        problems += len(round_problems)
+        for group, problem, values in zip(pending, round_problems, _solve_problems(round_problems, workers)):
+            if values is None:
                 retry += [np.array([c]) for c in group if attempts[c] < len(ATTEMPTS)]
                 continue
-            x[result[0]] = result[1]
+            x[problem[0]] = values
             solved[group] = True
         # Judge every solved cell on its final rows; an inaccurate one gets a (further) problem of its own.
         rows_, outcomes_, prob_ = _recover(program, x, solved[sample_cell])
@@ -425,7 +455,7 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
 
 def build_mle_mdp(batch: Batch, grid: StateGrid, task: TaskModel, next_state: FictitiousNext,
                   lipschitz: Optional[Sequence[Optional[float]]],
-                  group_variables: int = DEFAULT_GROUP_VARIABLES) -> AbstractMDP:
+                  group_variables: int = DEFAULT_GROUP_VARIABLES, workers: int = 1) -> AbstractMDP:
     """δ-MDP whose rows are the constrained MLE over real and fictitious samples; diagnostics carry the report."""
     start = time.perf_counter()
     index, rows, outcomes, counts, reward_sum, n_fict = successor_counts(batch, grid, task, next_state,
@@ -434,7 +464,8 @@ def build_mle_mdp(batch: Batch, grid: StateGrid, task: TaskModel, next_state: Fi
         raise ValueError("the mle model has no per-dimension bound for terminal transitions; "
                          "use it on tasks without terminal states")
     counted = time.perf_counter()
-    sol = solve_mle(index.sample_cell, batch.actions, rows, outcomes, counts, grid.bins, lipschitz, group_variables)
+    sol = solve_mle(index.sample_cell, batch.actions, rows, outcomes, counts, grid.bins, lipschitz, group_variables,
+                     workers)
     # Unvisited successors merge into the unknown column; their probabilities add up.
     n_cols = index.n_cells + 2
     keys, inverse = np.unique(sol.rows * n_cols + index.columns_of_ids(sol.outcomes), return_inverse=True)

@@ -30,6 +30,7 @@ class TransitionModelConfig:
     lipschitz: float = 0.0  # L_Δ of the interval model
     a_matrix: Optional[Union[tuple, str]] = None
     lipschitz_per_dim: Optional[tuple] = None
+    solver_workers: int = 1  # processes solving the mle model's cell problems in parallel
 
     def __post_init__(self) -> None:
         if self.name not in MODELS:
@@ -38,6 +39,8 @@ class TransitionModelConfig:
             raise ValueError("the linear model needs model.a_matrix (rows of A, or 'estimate')")
         if isinstance(self.a_matrix, str) and self.a_matrix != ESTIMATE:
             raise ValueError(f"a_matrix must be rows of A or {ESTIMATE!r}, got {self.a_matrix!r}")
+        if not (isinstance(self.solver_workers, int) and self.solver_workers >= 1):
+            raise ValueError(f"solver_workers must be an integer >= 1, got {self.solver_workers!r}")
         if self.lipschitz_per_dim is not None and any(v is not None and not v >= 0 for v in self.lipschitz_per_dim):
             raise ValueError(f"lipschitz_per_dim entries must be >= 0 or null, got {self.lipschitz_per_dim}")
 
@@ -57,5 +60,6 @@ def build_abstract_mdp(config: TransitionModelConfig, batch: Batch, grid: StateG
     if config.name == "interval":
         return build_interval_mdp(batch, grid, task, config.lipschitz)
     if config.name == "mle":
-        return build_mle_mdp(batch, grid, task, fictitious_next(config, batch), config.lipschitz_per_dim)
+        return build_mle_mdp(batch, grid, task, fictitious_next(config, batch), config.lipschitz_per_dim,
+                             workers=config.solver_workers)
     return build_point_mdp(batch, grid, task, fictitious_next(config, batch))

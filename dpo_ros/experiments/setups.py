@@ -105,7 +105,8 @@ def dpo_config(config: dict, gamma: float, horizon: int | None) -> DPOConfig:
     lip_per_dim = d.get("lipschitz_per_dim")
     model = TransitionModelConfig(name=d["model"], lipschitz=d.get("lipschitz", 0.0),
                                   a_matrix=_tuple_rows(d.get("a_matrix")),
-                                  lipschitz_per_dim=None if lip_per_dim is None else tuple(lip_per_dim))
+                                  lipschitz_per_dim=None if lip_per_dim is None else tuple(lip_per_dim),
+                                  solver_workers=d.get("solver_workers", 1))
     return DPOConfig(gamma=gamma, alpha=d["alpha"], lam=d["lam"], model=model, horizon=horizon,
                      epsilon=d["epsilon"], tie_tolerance=d["tie_tolerance"], projection_steps=d["projection_steps"],
                      projection_patience=d["projection_patience"], projection_targets=d["projection_targets"])
