@@ -43,6 +43,14 @@ def test_cli_reports_unknown_key(tmp_path, capsys):
     assert "dpo.nope" in capsys.readouterr().err
 
 
+def test_parallel_solver_with_parallel_seeds_is_refused_before_anything_runs(tmp_path, capsys):
+    args = ["run", "double-integrator", "--algo", "dpo", "--seeds", "2", "--workers", "2", "--out", str(tmp_path),
+            "--set", "dpo.solver_workers=2"]
+    assert main(args) == 2
+    assert "--workers 1" in capsys.readouterr().err
+    assert not (tmp_path / "seeds").exists()
+
+
 def test_same_seed_gives_identical_summaries(tmp_path):
     config = small_config("dpo", **{"batch.episodes": 60})
     a = run_experiment(config, [0, 1], tmp_path / "a", workers=1)

@@ -134,6 +134,11 @@ def run_experiment(config: dict, seeds: list[int], out: Path, workers: Optional[
     todo = [s for s in seeds if s not in done]
     log_every = log_every or (1 if iterations * len(seeds) <= 1000 else max(1, iterations // 50))
     workers = max(1, min(len(todo), workers or os.cpu_count() or 1))
+    solver_workers = config.get("dpo", {}).get("solver_workers", 1)
+    if workers > 1 and solver_workers > 1:
+        # Both would share the same cores, and a seed process cannot host the solver's own pool.
+        raise ValueError(f"dpo.solver_workers={solver_workers} needs the seeds run one at a time: "
+                         f"pass --workers 1 (or leave dpo.solver_workers at 1 for {workers} seed processes)")
     kept = f", {len(done)} seed(s) kept from an earlier run" if done else ""
     print(f"{config['task']} / {config['algo']}: seeds {seeds[0]}..{seeds[-1]}, {iterations} iterations, "
           f"{workers} worker process(es){kept} -> {out}", flush=True)
