@@ -152,11 +152,6 @@ class SimBridge(Node):
     def _publish(self, reward: float) -> None:
         sec, nanosec = step_to_time(self.step, self.dt_ns)
         t = stamp(sec, nanosec)
-        self.pub_clock.publish(Clock(clock=t))
-        r = Vector3Stamped()
-        r.header.stamp = t
-        r.vector.x, r.vector.y, r.vector.z = float(reward), float(self.episode), float(self.steps_in_episode)
-        self.pub_reward.publish(r)
         readings = self.world.sensor_readings()
         imu = Imu()
         imu.header.stamp, imu.header.frame_id = t, "robot"
@@ -172,8 +167,14 @@ class SimBridge(Node):
         compass = Vector3Stamped()
         compass.header.stamp, compass.header.frame_id = t, "robot"
         compass.vector.x, compass.vector.y = readings["compass"]
+        # Sensors first: they are the controller's critical path in lockstep; reward and clock feed the learner.
         for pub, msg in ((self.pub_imu, imu), (self.pub_mag, mag), (self.pub_vel, vel), (self.pub_compass, compass)):
             pub.publish(msg)
+        r = Vector3Stamped()
+        r.header.stamp = t
+        r.vector.x, r.vector.y, r.vector.z = float(reward), float(self.episode), float(self.steps_in_episode)
+        self.pub_reward.publish(r)
+        self.pub_clock.publish(Clock(clock=t))
 
 
 def main(args=None) -> int:

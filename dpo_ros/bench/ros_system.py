@@ -17,15 +17,19 @@ from .ros_pingpong import measure_pingpong
 
 
 def lockstep_steps_per_second(domain_id: int, steps: int = 200, episodes: int = 10) -> float:
-    """One DPO iteration over ROS (episodes × steps lockstep steps); rate of its collection phase."""
+    """Rate of the collection phase of the second DPO iteration over ROS (episodes × steps lockstep steps).
+
+    Not the first: its clock starts when the learner starts, so it would include discovery and the
+    learner's settling second, while the sim and controller already step the first episode without it.
+    """
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
-        cmd = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "1", "--out", str(out),
+        cmd = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "2", "--out", str(out),
                "--domain-id", str(domain_id), "--set", f"batch.steps={steps}", "--set", f"batch.episodes={episodes}",
                "--set", "reference.episodes=1"]
         subprocess.run(cmd, check=True, capture_output=True, timeout=900)
         state = json.loads((out / "state.json").read_text())
-        return steps * episodes / state["history"]["sample_seconds"][0]
+        return steps * episodes / state["history"]["sample_seconds"][1]
 
 
 def realtime_latency(domain_id: int, seconds: float = 10.0) -> dict:
