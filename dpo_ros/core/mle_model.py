@@ -68,6 +68,7 @@ import scipy.sparse as sp
 from .abstract_mdp import AbstractMDP, TaskModel
 from .batch import Batch
 from .grid import StateGrid
+from .pairs import merge_counts, ranges
 from .point_models import FictitiousNext, cell_or_sample_reward, successor_counts
 
 # A cell's solution is used when its final rows break no bound by more than this. Clarabel's "almost
@@ -200,7 +201,7 @@ class _Program:
         # Every sample of a solved cell, paired with each bin of its cell.
         per = n_bins[sample_cell[samples]]
         pair_sample = np.repeat(samples, per)
-        pair_key = reached[np.repeat(start[sample_cell[samples]], per) + _ranges(per)]
+        pair_key = reached[np.repeat(start[sample_cell[samples]], per) + ranges(per)]
         pair_bin = pair_key % width
         shared = cells.lipschitz[d] == 0  # one marginal per cell
         if shared:
@@ -237,7 +238,7 @@ class _Program:
         first = np.searchsorted(pair_sample, samples)  # marginal vectors are contiguous per sample
         pos_l, pos_r = first[np.searchsorted(samples, left)], first[np.searchsorted(samples, right)]
         per = n_bins[cells.sample_cell[left]]
-        offset = _ranges(per)
+        offset = ranges(per)
         p = np.repeat(np.arange(len(left)), per)
         var_l, var_r = pair_var[np.repeat(pos_l, per) + offset], pair_var[np.repeat(pos_r, per) + offset]
         cell = cells.sample_cell[left[p]]
@@ -271,11 +272,6 @@ class _Program:
 
 def _coords(outcomes: np.ndarray, bins: tuple) -> np.ndarray:
     return np.stack(np.unravel_index(outcomes, bins), axis=1)
-
-
-def _ranges(lengths: np.ndarray) -> np.ndarray:
-    """0..n−1 for each n in ``lengths``, concatenated."""
-    return np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
 
 
 def _group_problem(program: _Program, matrices, cells: np.ndarray, attempt: int) -> tuple:
@@ -350,7 +346,7 @@ def _recover(program: _Program, x: np.ndarray, accepted: np.ndarray):
         count = np.bincount(r_sample, minlength=n)
         first = np.searchsorted(r_sample, np.arange(n))
         per = count[z_rows]
-        pick = np.repeat(first[z_rows], per) + _ranges(per)
+        pick = np.repeat(first[z_rows], per) + ranges(per)
         z_rows, z_weight = np.repeat(z_rows, per), np.repeat(z_weight, per) * r[pick]
         z_coords = np.hstack([np.repeat(z_coords, per, axis=0), r_bin[pick][:, None]])
     rows = np.concatenate([y_rows, z_rows])
@@ -374,11 +370,8 @@ def _groups(cells: np.ndarray, sizes: np.ndarray, budget: int) -> list[np.ndarra
 
 def _merged(rows, outcomes, prob, n_outcomes: int):
     """Duplicate (row, outcome) entries summed, rows renormalised to one, sorted by row then outcome."""
-    keys, inverse = np.unique(rows * n_outcomes + outcomes, return_inverse=True)
-    prob = np.bincount(inverse, weights=prob, minlength=len(keys))
-    rows = keys // n_outcomes
-    prob = prob / np.bincount(rows, weights=prob)[rows]
-    return rows, keys % n_outcomes, prob
+    rows, outcomes, prob = merge_counts(rows, outcomes, prob, n_outcomes)
+    return rows, outcomes, prob / np.bincount(rows, weights=prob)[rows]
 
 
 def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, outcomes: np.ndarray,

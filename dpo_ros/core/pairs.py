@@ -58,7 +58,7 @@ def same_cell_pairs(left_cells: np.ndarray, right_cells: np.ndarray, left_index:
     per_unit = np.minimum(l_count, np.maximum(1, chunk_pairs // r_count))
     n_units = -(-l_count // per_unit)
     unit_cell = np.repeat(np.arange(len(common)), n_units)
-    unit_rank = np.arange(len(unit_cell)) - np.repeat(np.cumsum(n_units) - n_units, n_units)
+    unit_rank = ranges(n_units)
     offset = unit_rank * per_unit[unit_cell]
     u_count = np.minimum(per_unit[unit_cell], l_count[unit_cell] - offset)
     u_start, u_r_start, u_r_count = l_start[unit_cell] + offset, r_start[unit_cell], r_count[unit_cell]
@@ -78,13 +78,18 @@ def same_cell_pairs(left_cells: np.ndarray, right_cells: np.ndarray, left_index:
 def _chunk(l_order, r_order, l_start, l_count, r_start, r_count, n_pairs, left_index, right_index) -> PairChunk:
     # One block per left sample: all right samples of its cell, in order (repeats, no integer division).
     cell = np.repeat(np.arange(len(n_pairs)), l_count)
-    left_pos = l_start[cell] + np.arange(len(cell)) - np.repeat(np.cumsum(l_count) - l_count, l_count)
+    left_pos = l_start[cell] + ranges(l_count)
     width = r_count[cell]
     block_start = np.cumsum(width) - width
     right_rank = np.repeat(r_start[cell] - block_start, width) + np.arange(int(width.sum()))
     left = np.repeat(left_index[l_order[left_pos]], width)
     right = right_index[r_order[right_rank]]
     return PairChunk(left=left, right=right, segment_starts=block_start, right_rank=right_rank)
+
+
+def ranges(lengths: np.ndarray) -> np.ndarray:
+    """0..n−1 for each n in ``lengths``, concatenated."""
+    return np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
 
 
 def rows_at(values: np.ndarray, index: np.ndarray) -> np.ndarray:
