@@ -120,7 +120,8 @@ def run(args) -> int:
 def _report(out: Path, seconds: float) -> int:
     summary = json.loads((out / "summary.json").read_text())
     s, audit = summary["summary"], summary["audit"]
-    print(f"done in {seconds:.0f} s: final return {s['return_final']:.3f}, recovery {s['recovery']:.2f}; audit: "
+    recovery = "n/a" if s["recovery"] is None else f"{s['recovery']:.2f}"
+    print(f"done in {seconds:.0f} s: final return {s['return_final']:.3f}, recovery {recovery}; audit: "
           f"{audit['commands_checked']} commands, {audit['mismatches']} mismatches, {audit['random_actions']} random "
           f"actions; results in {out}: summary.json, audit.json, figure.png", flush=True)
     return 0 if audit["random_actions"] == 0 else 1

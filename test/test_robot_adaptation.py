@@ -37,7 +37,7 @@ def test_short_adaptation_run_executes_no_random_action_and_reports_recovery():
     assert result["curves"]["random_actions"] == [0, 0, 0]
     assert len(result["thetas"]) == 4
     assert not np.allclose(result["thetas"][0], result["thetas"][-1])  # it learned something
-    assert set(result["references"]) == {"prefault_return", "postfault_return"}
+    assert set(result["references"]) == {"prefault_return", "postfault_return", "prefault_se", "postfault_se"}
 
 
 def test_dpo_nav_preset_aggregates_only_the_navigation_sensors():

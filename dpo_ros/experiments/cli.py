@@ -72,8 +72,8 @@ def _table(args) -> int:
     for d, s in zip(args.dirs, load_summaries([Path(d) for d in args.dirs])):
         m = s["summary"]
 
-        def cell(key: str, spec: str) -> str:  # summaries of older versions lack some keys
-            return format(m[key], spec) if key in m else "–"
+        def cell(key: str, spec: str) -> str:  # older summaries lack some keys; recovery may be undefined
+            return "–" if m.get(key) is None else format(m[key], spec)
 
         print(f"| {label_of(s)} | {len(s['seeds'])} × {s['iterations']} | {cell('return_mean_over_iterations', '.3f')} |"
               f" {cell('return_final', '.3f')} | {cell('return_worst_batch', '.3f')} |"

@@ -35,9 +35,9 @@ def minigolf_optimal_return(env: Minigolf) -> float:
     return float(values.mean())
 
 
-def robot_policy_return(theta: np.ndarray, world_config: dict, seed: int, episodes: int, steps: int,
-                        continuous: bool = False) -> float:
-    """Mean undiscounted return of clip(θ s) per ``steps``-long episode of World(seed)'s reset sequence.
+def robot_policy_returns(theta: np.ndarray, world_config: dict, seed: int, episodes: int, steps: int,
+                         continuous: bool = False) -> np.ndarray:
+    """Undiscounted return of clip(θ s) in each ``steps``-long episode of World(seed)'s reset sequence.
 
     ``continuous``: one reset, then ``episodes`` back-to-back segments, as the
     learner sees them in continuous mode. A moving robot scores higher than one
@@ -46,15 +46,21 @@ def robot_policy_return(theta: np.ndarray, world_config: dict, seed: int, episod
     from sim_bridge.world import World
 
     world = World(world_config, seed=seed)
-    total = 0.0
+    totals = np.zeros(episodes)
     obs = world.reset()
     for episode in range(episodes):
         if episode and not continuous:
             obs = world.reset()
         for _ in range(steps):
             obs, reward, _ = world.step(np.clip(theta @ obs, -1.0, 1.0))
-            total += reward
-    return total / episodes
+            totals[episode] += reward
+    return totals
+
+
+def robot_policy_return(theta: np.ndarray, world_config: dict, seed: int, episodes: int, steps: int,
+                        continuous: bool = False) -> float:
+    """Mean of ``robot_policy_returns``."""
+    return float(robot_policy_returns(theta, world_config, seed, episodes, steps, continuous).mean())
 
 
 def compass_corrected_theta(theta: np.ndarray, offset_deg: float) -> np.ndarray:

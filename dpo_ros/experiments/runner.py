@@ -13,6 +13,7 @@ from typing import Optional
 import numpy as np
 
 from .agents import make_agent
+from .recovery import recovery
 from .setups import task_setup
 
 
@@ -80,8 +81,11 @@ def summarise(config: dict, results: list[dict]) -> dict:
         keys = results[0]["references"]
         summary["reference"] = {k: float(np.mean([r["references"][k] for r in results])) for k in keys}
         summary["reference_per_seed"] = [r["references"] for r in results]
-        pre, post = summary["reference"]["prefault_return"], summary["reference"]["postfault_return"]
-        summary["summary"]["recovery"] = (summary["summary"]["return_final"] - post) / (pre - post)
+        final = summary["summary"]["return_final"]
+        summary["summary"]["recovery"], note = recovery(final, summary["reference"])
+        if note:
+            summary["summary"]["recovery_note"] = note
+        summary["summary"]["final_minus_prefault"] = final - summary["reference"]["prefault_return"]
     if results[0]["visitation"]:
         summary["visitation"] = {k: np.mean([r["visitation"][k] for r in results], axis=0).tolist()
                                  for k in results[0]["visitation"]}
@@ -147,6 +151,7 @@ def run_experiment(config: dict, seeds: list[int], out: Path, workers: Optional[
         path = seed_result_path(out, result["seed"])
         path.parent.mkdir(exist_ok=True)
         write_json_atomic(path, {"config": config, "result": result})
+        write_json_atomic(out / f"thetas_seed{result['seed']}.json", result["thetas"])
         done[result["seed"]] = result
 
     if workers == 1:
@@ -156,7 +161,7 @@ def run_experiment(config: dict, seeds: list[int], out: Path, workers: Optional[
     elif todo:
         _run_parallel(config, todo, workers, iterations, log_every, keep)
     results = [done[s] for s in seeds]
-    for r in results:
+    for r in results:  # again for seeds kept by an earlier run
         write_json_atomic(out / f"thetas_seed{r['seed']}.json", r["thetas"])
     summary = summarise(config, results)
     write_json_atomic(out / "summary.json", summary)

@@ -70,17 +70,20 @@ def robot_setup(config: dict, seed: int) -> TaskSetup:
 
 
 def robot_references(config: dict, seed: int, theta: np.ndarray) -> dict:
-    """The starting policy's return without and with the configured fault, on this seed's episodes,
-    collected the way the batches are (episodic, or one continuous stream)."""
-    from .references import robot_policy_return
+    """The starting policy's return without and with the configured fault on this seed's episodes, collected
+    the way the batches are (episodic, or one continuous stream), each with its standard error."""
+    from .references import robot_policy_returns
 
     episodes, steps = config["reference"]["episodes"], config["batch"]["steps"]
     continuous = config["batch"]["mode"] == "continuous"
     world = dict(config["env"])
-    faulty = robot_policy_return(theta, world, seed, episodes, steps, continuous)
-    world["compass_offset_deg"] = 0.0
-    return {"prefault_return": robot_policy_return(theta, world, seed, episodes, steps, continuous),
-            "postfault_return": faulty}
+    refs = {}
+    for phase, offset in (("prefault", 0.0), ("postfault", world["compass_offset_deg"])):
+        returns = robot_policy_returns(theta, {**world, "compass_offset_deg": offset}, seed, episodes, steps,
+                                       continuous)
+        refs[f"{phase}_return"] = float(returns.mean())
+        refs[f"{phase}_se"] = float(returns.std(ddof=1) / np.sqrt(episodes)) if episodes > 1 else float("nan")
+    return refs
 
 
 TASKS: dict[str, Callable[[dict, int], TaskSetup]] = {"minigolf": minigolf_setup, "double-integrator": double_integrator_setup,

@@ -33,6 +33,7 @@ from std_srvs.srv import Trigger
 
 from ..experiments.agents import DPO_VARIANTS, DPOAgent
 from ..experiments.config import resolve_config
+from ..experiments.recovery import recovery_text
 from ..experiments.setups import robot_references, task_setup
 from ..tasks.rollout import Rollout
 from .episode_assembly import assemble, rollout_arrays
@@ -352,9 +353,8 @@ class Learner(Node):
         return self._references.result()
 
     def _print_progress(self, ret: float, note: str) -> None:
-        refs = self.references
-        recovery = (ret - refs["postfault_return"]) / (refs["prefault_return"] - refs["postfault_return"])
-        print(f"iter {self.iteration:>4}/{self.config['iterations']}  return {ret:7.3f}  recovery {recovery:6.2f}  "
+        print(f"iter {self.iteration:>4}/{self.config['iterations']}  return {ret:7.3f}  "
+              f"recovery {recovery_text(ret, self.references)}  "
               f"update {self.update_seconds * 1000:7.1f} ms  θ version {self.version}"
               f"{note}", flush=True)
 
