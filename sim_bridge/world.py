@@ -88,6 +88,7 @@ class WorldConfig:
     placement_extent: float = 2.0
     goal_min_distance: float = 0.4
     compass_offset_deg: float = 0.0
+    fault_from_step: int = 0  # the offset applies from this control step on (counted since construction)
 
     def __post_init__(self) -> None:
         integral = isinstance(self.frame_skip, (int, np.integer))
@@ -95,6 +96,9 @@ class WorldConfig:
             raise ValueError(f"frame_skip must be an integer, got {self.frame_skip!r}")
         if self.frame_skip < 1:
             raise ValueError(f"frame_skip must be >= 1, got {self.frame_skip}")
+        if not isinstance(self.fault_from_step, (int, np.integer)) or isinstance(self.fault_from_step, bool) \
+                or self.fault_from_step < 0:
+            raise ValueError(f"fault_from_step must be an integer >= 0, got {self.fault_from_step!r}")
         numbers = ("goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
                    "compass_offset_deg")
         for name in numbers:
@@ -183,7 +187,8 @@ class World:
         self._raw = np.zeros(_RAW_SIZE)
         self._rng = np.random.default_rng(seed)
         self._ready = False
-        self.compass_offset_deg = config.compass_offset_deg
+        self.compass_offset_deg = config.compass_offset_deg if config.fault_from_step == 0 else 0.0
+        self._steps = 0  # control steps since construction: the fault schedule's clock
         self._goal = np.zeros(2)
         self._distance = math.nan
         self._goals_reached = 0
@@ -256,6 +261,9 @@ class World:
             self._goals_reached += 1
             self._place_goal()  # also resets self._distance to the new goal
         mujoco.mj_forward(model, data)  # sensors of the final state (see module doc)
+        self._steps += 1
+        if self._steps == self.config.fault_from_step:  # the scheduled fault appears
+            self.compass_offset_deg = self.config.compass_offset_deg
         self._read_sensors()
         info = {
             "distance": self._distance,

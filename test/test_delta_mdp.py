@@ -342,3 +342,33 @@ def test_transition_model_config_validation():
         TransitionModelConfig("mle-typo")
     with pytest.raises(ValueError):
         TransitionModelConfig("linear")
+
+
+def test_evaluate_policy_hand_example_uniform_behaviour_horizon_two():
+    # The behaviour takes every action of its cell with equal weight (1/3 in X0, 1/2 in X1); rewards of
+    # REWARD_FN 1.5 2.5 5.5 | 2.5 3.5.  H=1: V = (9.5/3, 3).  H=2, Vu = min = 3:
+    #   Q(a0) = 1.5 + (9.5/3)/3 + 2·3/3 = 41/9, Q(a1) = 2.5 + 3 = 11/2, Q(a2) = 11/2 (sink)  -> V0 = 140/27
+    #   Q(a3) = 2.5 + 3/2 + 3/2 = 11/2, Q(a4) = 3.5 + 3 = 13/2                                -> V1 = 6
+    from dpo_ros.core.planner import evaluate_policy
+
+    mdp = build_point_mdp(hand_batch(), hand_grid(), REWARD_FN)
+    weights = np.array([1 / 3, 1 / 3, 1 / 3, 1 / 2, 1 / 2])
+    np.testing.assert_allclose(evaluate_policy(mdp, weights, 1.0, 1e-9, horizon=1), [9.5 / 3, 3.0], atol=1e-12)
+    np.testing.assert_allclose(evaluate_policy(mdp, weights, 1.0, 1e-9, horizon=2), [140 / 27, 6.0], atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([0.5, 0.9]))
+def test_evaluating_the_greedy_policy_gives_the_planned_values(seed, gamma):
+    # Discounted and converged, the greedy policy of the planned Q is stationary and optimal. (With a finite
+    # horizon the optimal action may change with the steps to go, so a stationary policy can score less.)
+    from dpo_ros.core.planner import evaluate_policy
+
+    batch = random_batch(np.random.default_rng(seed), 40, 1)
+    mdp = build_point_mdp(batch, StateGrid([4], [-1.0], [1.0], sink=True), TaskModel())
+    res = plan(mdp, gamma, 1e-12, 1e-9)
+    greedy = np.zeros(len(batch))
+    for cell in range(mdp.n_cells):  # one-hot on the first best action of each cell
+        members = np.flatnonzero(mdp.sample_cell == cell)
+        greedy[members[np.argmax(res.q[members])]] = 1.0
+    np.testing.assert_allclose(evaluate_policy(mdp, greedy, gamma, 1e-12), res.values, atol=1e-8)

@@ -40,7 +40,7 @@ def test_update_is_bit_identical_for_equal_inputs(model, lipschitz):
     assert np.array_equal(theta_a, theta_b)
     assert theta_a.tobytes() == theta_b.tobytes()
     assert _fields_without_timing(rep_a) == _fields_without_timing(rep_b)
-    assert set(rep_a.seconds) == {"model", "plan", "targets", "project", "total"}
+    assert set(rep_a.seconds) == {"model", "plan", "targets", "project", "predict", "total"}
     # and a second update from the same state stays in lockstep
     batch2 = minigolf_batch(seed=1, theta=theta_a)
     assert np.array_equal(dpo_a.update(batch2)[0], dpo_b.update(batch2)[0])
@@ -169,3 +169,18 @@ def test_short_minigolf_run_improves_with_zero_failures_and_no_random_actions():
     assert returns[0] < -6.0
     assert np.mean(returns[-3:]) > returns[0] + 3.0
     assert max(returns[-3:]) > -3.0
+
+
+def test_predictions_of_an_unchanged_theta_are_equal_and_absent_unless_asked():
+    from dpo_ros.experiments.config import resolve_config
+    from dpo_ros.experiments.setups import make_dpo, task_setup
+
+    config = resolve_config("robot-adaptation", "dpo", ["dpo.lam=1000000.0", "batch.episodes=2", "batch.steps=80"])
+    setup = task_setup(config, 3)
+    dpo = make_dpo(config, setup)
+    batch = setup.collect(lambda s, e: setup.policy.act(dpo.theta, s), None).to_batch()
+    theta, report = dpo.update(batch)
+    assert np.array_equal(theta, setup.theta0)  # λ this large keeps θ: θ' acts exactly as the behaviour
+    assert report.predicted_before == report.predicted_after and np.isfinite(report.predicted_before)
+    config["dpo"]["predict"] = False
+    assert make_dpo(config, setup).update(batch)[1].predicted_before is None

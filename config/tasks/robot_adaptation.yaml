@@ -8,7 +8,8 @@ env:                      # sim_bridge.world.WorldConfig
   goal_bonus: 1.0
   placement_extent: 2.0
   goal_min_distance: 0.4
-  compass_offset_deg: 20.0  # the fault, on from the first batch
+  compass_offset_deg: 20.0  # the fault
+  fault_at_iteration: 0   # ... from this batch on (0: from the first; K: a healthy robot for K batches)
 policy:
   theta0: factory         # config/robot_factory_policy.yaml, or a 2×9 list
 batch:
@@ -31,6 +32,13 @@ dpo:
   projection_steps: 1000      # Adam steps of the projection at most
   projection_patience: 100    # ... stopping once this many in a row found no lower loss
   projection_targets: nearest  # thesis; shifted: plus each sample's deviation from its cell's mean action (core/projection.py)
+  predict: true           # the δ-MDP's value of θ and θ' for every update: the calibration record
+guard:                    # dpo_ros/adaptation/guard.py: roll back to the best executed θ when batches say worse
+  enabled: true
+  window: 3               # batches of the learned policies compared with the anchor
+  z: 2.0                  # standard errors of the difference that count as significant
+  max_rollbacks: 2        # rollbacks in a row before the guard holds the anchor (resumes if conditions change)
+  model_check: false      # also refuse a θ' the δ-MDP predicts worse than θ
 pgpe:
   alpha: 1.0
   sigma0: 0.5

@@ -10,8 +10,8 @@ import numpy as np
 from .batch import Batch
 from .abstract_mdp import TaskModel
 from .grid import StateGrid
-from .planner import plan
-from .projection import nearest_optimal_targets, project, shifted_targets
+from .planner import evaluate_policy, plan
+from .projection import nearest_in_cell, nearest_optimal_targets, project, shifted_targets
 from .transition_models import TransitionModelConfig, build_abstract_mdp
 
 PROJECTION_TARGETS = ("nearest", "shifted")
@@ -29,6 +29,7 @@ class DPOConfig:
     projection_steps: int = 1000
     projection_patience: int = 100  # stop once this many Adam steps in a row found no lower loss
     projection_targets: str = "nearest"  # "nearest" (thesis) or "shifted" (projection.py)
+    predict: bool = False  # evaluate θ and θ' in the δ-MDP (the calibration record; Σ k² pairs per batch)
     max_sweeps: int = 100_000
 
     def __post_init__(self) -> None:
@@ -59,6 +60,10 @@ class UpdateReport:
     projection_rmse_before: float
     projection_rmse_after: float
     theta_step_norm: float
+    # What the δ-MDP predicts for the batch's θ and for θ' (mean over the batch's states of the value of
+    # their cells, horizon-long returns for γ = 1); None unless DPOConfig.predict.
+    predicted_before: Optional[float]
+    predicted_after: Optional[float]
     seconds: dict  # per phase: model (with its own sub-phases as model.<name>), plan, targets, project, total
     model: dict = field(default_factory=dict)  # the transition model's own report (e.g. the MLE's)
 
@@ -104,15 +109,36 @@ class DPO:
                       cfg.projection_patience)
         self.theta = self.policy.check_theta(self.policy.theta_from_weights(fit.weights))
         t_project = lap()
+        predicted = self._predict(mdp, batch) if cfg.predict else (None, None)
+        t_predict = lap()
         per_cell = np.bincount(mdp.sample_cell)
         report = UpdateReport(
             n_samples=len(batch), n_cells=mdp.n_cells, actions_per_cell_mean=float(per_cell.mean()),
             actions_per_cell_max=int(per_cell.max()), n_fictitious=mdp.n_fictitious, sweeps=result.sweeps,
             converged=result.converged, optimal_actions=int(result.optimal.sum()),
             projection_rmse_before=fit.rmse_before, projection_rmse_after=fit.rmse_after,
-            theta_step_norm=fit.step_norm,
+            theta_step_norm=fit.step_norm, predicted_before=predicted[0], predicted_after=predicted[1],
             seconds={"model": t_model, **{f"model.{k}": v for d in mdp.diagnostics.values()
                                           for k, v in d.get("seconds", {}).items()},
-                     "plan": t_plan, "targets": t_targets, "project": t_project, "total": clock[-1] - clock[0]},
+                     "plan": t_plan, "targets": t_targets, "project": t_project, "predict": t_predict,
+                     "total": clock[-1] - clock[0]},
             model=mdp.diagnostics)
         return self.theta.copy(), report
+
+    def _predict(self, mdp, batch: Batch) -> tuple[float, float]:
+        """Values in the δ-MDP of the batch's own behaviour and of the updated θ.
+
+        In the δ-MDP a policy is known only through the actions it takes among those sampled: the behaviour
+        takes each sample's own action, θ' the available action of the cell nearest to clip(θ' s) — each
+        sample of a cell with equal weight.
+        """
+        cfg = self.config
+        size = np.bincount(mdp.sample_cell).astype(np.float64)
+        own = 1.0 / size[mdp.sample_cell]
+        acts = self.policy.act(self.theta, batch.states)
+        chosen = nearest_in_cell(acts, batch.actions, mdp.sample_cell, np.ones(len(batch), bool))
+        # An action equal to the sample's own is that sample's (equal actions of a cell differ in successors).
+        chosen = np.where(np.all(acts == batch.actions, axis=1), np.arange(len(batch)), chosen)
+        new = np.bincount(chosen, weights=own, minlength=len(batch))
+        values = [evaluate_policy(mdp, w, cfg.gamma, cfg.epsilon, cfg.horizon, cfg.max_sweeps) for w in (own, new)]
+        return tuple(float(v[mdp.sample_cell].mean()) for v in values)

@@ -1,4 +1,5 @@
-"""Value iteration on the δ-MDP (thesis §4.3.3), exact or pessimistic interval (§2.4.1)."""
+"""Value iteration on the δ-MDP (thesis §4.3.3), exact or pessimistic interval (§2.4.1), and the
+evaluation of a given cell-level policy by the same backups."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -49,21 +50,19 @@ def pessimistic_probabilities(mdp: AbstractMDP, successor_values: np.ndarray) ->
     return prob
 
 
-def plan(mdp: AbstractMDP, gamma: float, epsilon: float, tie_tolerance: float, horizon: Optional[int] = None,
-         max_sweeps: int = 100_000) -> PlanResult:
-    """Solve the δ-MDP restricted to the actions seen in each cell.
+def _backups(mdp: AbstractMDP, gamma: float, epsilon: float, horizon: Optional[int], max_sweeps: int,
+             cell_value) -> tuple[np.ndarray, np.ndarray, int, bool]:
+    """Bellman backups from V = 0 with V(X) = cell_value(Q); returns (V, Q, sweeps, converged).
 
-    With ``horizon`` it runs exactly that many backups from V = 0 (finite
-    horizon, needed for γ = 1); otherwise it iterates until the max-norm change
-    is below ``epsilon`` (eq. 4.13). The sink is absorbing with value 0; all
-    unknown cells are absorbing at the lowest known value.
+    With ``horizon`` exactly that many backups (finite horizon, needed for γ = 1), otherwise until the
+    max-norm change is below ``epsilon`` (eq. 4.13). The sink is absorbing with value 0; all unknown cells
+    are absorbing at the lowest known value; interval models take the pessimistic member each sweep.
     """
     if not 0 < gamma <= 1:
         raise ValueError(f"gamma must be in (0, 1], got {gamma}")
     if horizon is None and gamma >= 1:
         raise ValueError("gamma = 1 needs a finite planning horizon")
     k = mdp.n_cells
-    cell_max = _CellMax(mdp.sample_cell, k)
     values = np.zeros(k)
     successor = np.zeros(k + 2)
     prob = mdp.prob_low
@@ -77,11 +76,31 @@ def plan(mdp: AbstractMDP, gamma: float, epsilon: float, tie_tolerance: float, h
         if mdp.interval:
             prob = pessimistic_probabilities(mdp, successor)
         q = mdp.reward + gamma * np.bincount(mdp.rows, weights=prob * successor[mdp.cols], minlength=mdp.n_actions)
-        new_values = cell_max(q)
+        new_values = cell_value(q)
         change = np.max(np.abs(new_values - values))
         values = new_values
         if horizon is None and change < epsilon:
             converged = True
             break
+    return values, q, sweeps, converged
+
+
+def plan(mdp: AbstractMDP, gamma: float, epsilon: float, tie_tolerance: float, horizon: Optional[int] = None,
+         max_sweeps: int = 100_000) -> PlanResult:
+    """Solve the δ-MDP restricted to the actions seen in each cell (V(X) = max of its actions' Q)."""
+    values, q, sweeps, converged = _backups(mdp, gamma, epsilon, horizon, max_sweeps,
+                                            _CellMax(mdp.sample_cell, mdp.n_cells))
     optimal = q >= values[mdp.sample_cell] - tie_tolerance
     return PlanResult(values=values, q=q, optimal=optimal, sweeps=sweeps, converged=converged)
+
+
+def evaluate_policy(mdp: AbstractMDP, action_weights: np.ndarray, gamma: float, epsilon: float,
+                    horizon: Optional[int] = None, max_sweeps: int = 100_000) -> np.ndarray:
+    """V(X) of the cell-level policy that takes abstract action j with probability ``action_weights[j]``
+    in X(j) (weights summing to 1 in every cell), by the same backups as ``plan``."""
+    k = mdp.n_cells
+
+    def cell_mean(q: np.ndarray) -> np.ndarray:
+        return np.bincount(mdp.sample_cell, weights=action_weights * q, minlength=k)
+
+    return _backups(mdp, gamma, epsilon, horizon, max_sweeps, cell_mean)[0]

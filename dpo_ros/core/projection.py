@@ -36,22 +36,29 @@ import numpy as np
 from .pairs import DEFAULT_CHUNK_PAIRS, rows_at, same_cell_pairs
 
 
-def nearest_optimal_targets(actions: np.ndarray, sample_cell: np.ndarray, optimal: np.ndarray,
-                            chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> np.ndarray:
-    """Target action per sample; ties in distance go to the lowest sample index."""
-    targets = np.empty_like(actions)
-    opt_index = np.flatnonzero(optimal)
-    for chunk in same_cell_pairs(sample_cell, sample_cell[opt_index], right_index=opt_index,
+def nearest_in_cell(query: np.ndarray, actions: np.ndarray, sample_cell: np.ndarray, candidates: np.ndarray,
+                    chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> np.ndarray:
+    """For every sample i, the index j of the candidate action of i's cell nearest (Euclidean) to
+    ``query[i]``; ties in distance go to the lowest j. Every cell must hold a candidate."""
+    chosen = np.empty(len(query), dtype=np.int64)
+    cand_index = np.flatnonzero(candidates)
+    for chunk in same_cell_pairs(sample_cell, sample_cell[cand_index], right_index=cand_index,
                                  chunk_pairs=chunk_pairs):
-        dist = np.sum((rows_at(actions, chunk.right) - rows_at(actions, chunk.left)) ** 2, axis=1)
+        dist = np.sum((rows_at(actions, chunk.right) - rows_at(query, chunk.left)) ** 2, axis=1)
         best = np.minimum.reduceat(dist, chunk.segment_starts)
         seg_len = np.diff(np.append(chunk.segment_starts, len(dist)))
         is_best = dist == np.repeat(best, seg_len)
         hits = np.flatnonzero(is_best)
         segment_of_hit = np.searchsorted(chunk.segment_starts, hits, side="right") - 1
         first = hits[np.flatnonzero(np.diff(np.append(-1, segment_of_hit)))]
-        targets[chunk.left[first]] = actions[chunk.right[first]]
-    return targets
+        chosen[chunk.left[first]] = chunk.right[first]
+    return chosen
+
+
+def nearest_optimal_targets(actions: np.ndarray, sample_cell: np.ndarray, optimal: np.ndarray,
+                            chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> np.ndarray:
+    """Target action per sample: the optimal action of its cell nearest to its own; ties to the lowest index."""
+    return actions[nearest_in_cell(actions, actions, sample_cell, optimal, chunk_pairs)]
 
 
 def shifted_targets(targets: np.ndarray, actions: np.ndarray, sample_cell: np.ndarray, action_low=-np.inf,

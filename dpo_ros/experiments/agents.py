@@ -5,31 +5,43 @@ the batch's rollout, and counts how many executed actions were drawn at random.
 """
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
+from ..adaptation import AdaptationLoop, Guard, GuardConfig, Step
 from ..baselines import GPOMDP, PGPE, GaussianPolicy
 from ..tasks.rollout import Rollout
 from .setups import TaskSetup, make_dpo
 
 
 class DPOAgent:
-    """The deterministic learner: behaviour is clip(π_θ(s)), no random draw anywhere."""
+    """The deterministic learner: behaviour is clip(π_θ(s)), no random draw anywhere.
+
+    Learning is one step of the adaptation loop (guard, DPO.update, decision) that the ROS learner runs too.
+    """
 
     def __init__(self, config: dict, setup: TaskSetup) -> None:
         self.setup = setup
         self.dpo = make_dpo(config, setup)
-        self.last_report = None
+        guard = config.get("guard", {})
+        self.loop = AdaptationLoop(self.dpo, Guard(GuardConfig(**guard)) if guard.get("enabled") else None)
+        self.last_step: Optional[Step] = None
 
     @property
     def theta(self) -> np.ndarray:
         return self.dpo.theta
+
+    @property
+    def last_report(self):
+        return self.last_step.report if self.last_step is not None else None
 
     def behaviour(self, rng: np.random.Generator, n_episodes: int):
         policy, theta = self.setup.policy, self.dpo.theta.copy()
         return lambda states, episodes: policy.act(theta, states)
 
     def learn(self, rollout: Rollout) -> None:
-        _, self.last_report = self.dpo.update(rollout.to_batch())
+        self.last_step = self.loop.step(rollout.to_batch(), self.setup.returns(rollout))
 
     @staticmethod
     def random_actions(rollout: Rollout) -> int:
@@ -46,7 +58,8 @@ class DPOAgent:
     @property
     def model_failed_cells(self) -> int:
         """Cells of the last update whose estimator fell back (the MLE's solver failures)."""
-        return int(sum(d.get("failed_cells", 0) for d in self.last_report.model.values()))
+        report = self.last_report
+        return 0 if report is None else int(sum(d.get("failed_cells", 0) for d in report.model.values()))
 
 
 class ReinforceAgent:

@@ -1,4 +1,4 @@
-"""Command line: ``python -m dpo_ros.experiments run|sweep|plot|table|evaluate|factory`` (also ``dpo-experiment``)."""
+"""Command line: ``python -m dpo_ros.experiments run|sweep|faults|plot|table|evaluate|factory`` (also ``dpo-experiment``)."""
 from __future__ import annotations
 
 import argparse
@@ -110,6 +110,15 @@ def _factory(args) -> int:
     return 0
 
 
+def _faults(args) -> int:
+    from .faults import run_suite
+
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    run_suite(args.algos, args.modes, args.offsets, seeds, Path(args.out), args.set or [], args.iterations,
+              args.workers)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dpo-experiment", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -161,6 +170,17 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--log-every", type=int, default=None, help="print every N iterations per seed")
     sweep.add_argument("--resume", action="store_true", help="keep the seeds each grid's run already finished")
     sweep.set_defaults(func=_sweep)
+    faults = sub.add_parser("faults", help="robot-adaptation over compass offsets, batch modes and algorithms")
+    faults.add_argument("--algos", nargs="+", default=["dpo", "pgpe"])
+    faults.add_argument("--offsets", nargs="+", type=float, default=[-35, -20, 0, 20, 35], metavar="DEG")
+    faults.add_argument("--modes", nargs="+", choices=["episodic", "continuous"], default=["episodic", "continuous"])
+    faults.add_argument("--seeds", type=int, default=10)
+    faults.add_argument("--first-seed", type=int, default=0)
+    faults.add_argument("--iterations", type=int, default=None, help="default: the task config's value")
+    faults.add_argument("--out", required=True, help="runs/<algo>-<mode>-<offset>/, faults.json, faults.md, faults.png")
+    faults.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override any config value")
+    faults.add_argument("--workers", type=int, default=None, help="parallel seed processes (default: CPU count)")
+    faults.set_defaults(func=_faults)
     return parser
 
 

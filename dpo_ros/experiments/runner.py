@@ -27,8 +27,11 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
     setup = task_setup(config, seed)
     agent = make_agent(config, setup)
     env_rng, algo_rng = seed_streams(seed)
-    curves = {"return": [], "failures": [], "update_seconds": [], "sample_seconds": [], "random_actions": [],
-              "model_failed_cells": []}
+    curves = {"return": [], "return_se": [], "failures": [], "update_seconds": [], "sample_seconds": [],
+              "random_actions": [], "model_failed_cells": []}
+    guard_log = []  # the adaptation loop's decisions (DPO only): rollbacks, holds, refused updates, promotions
+    calibration = []  # per DPO update: what the δ-MDP predicted for the batch's θ and for θ'
+
     thetas = [agent.theta.tolist()]
     visits = {}
     dims = config.get("report", {}).get("visitation_dims")
@@ -38,19 +41,30 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
         sampled = time.perf_counter()
         agent.learn(ro)
         learned = time.perf_counter()
-        curves["return"].append(float(np.mean(setup.returns(ro))))
+        returns = setup.returns(ro)
+        curves["return"].append(float(np.mean(returns)))
+        curves["return_se"].append(float(np.std(returns, ddof=1) / np.sqrt(len(returns))) if len(returns) > 1
+                                   else 0.0)
         curves["failures"].append(int(ro.failed.sum()))
         curves["sample_seconds"].append(sampled - start)
         curves["update_seconds"].append(learned - sampled)
         curves["random_actions"].append(int(agent.random_actions(ro)))
         curves["model_failed_cells"].append(getattr(agent, "model_failed_cells", 0))
         thetas.append(agent.theta.tolist())
+        step = getattr(agent, "last_step", None)
+        if step is not None:
+            if step.decision != "update" or step.reason:
+                guard_log.append({"iteration": iteration, "decision": step.decision, "reason": step.reason})
+            if step.report is not None and step.report.predicted_before is not None:
+                calibration.append({"iteration": iteration, "predicted_before": step.report.predicted_before,
+                                    "predicted_after": step.report.predicted_after})
         if dims and hasattr(agent, "visitation") and iteration in (0, config["iterations"] - 1):
             visits["first" if iteration == 0 else "last"] = agent.visitation(ro, dims).tolist()
         if progress is not None:
             progress.put((seed, iteration, curves["return"][-1], curves["failures"][-1], learned - sampled))
     references = setup.references() if setup.references is not None else {}
-    return {"seed": seed, "curves": curves, "thetas": thetas, "visitation": visits, "references": references}
+    return {"seed": seed, "curves": curves, "thetas": thetas, "visitation": visits, "references": references,
+            "guard": guard_log, "calibration": calibration}
 
 
 def summarise(config: dict, results: list[dict]) -> dict:
@@ -70,6 +84,8 @@ def summarise(config: dict, results: list[dict]) -> dict:
             "random_actions": int(sum(sum(r["curves"]["random_actions"]) for r in results)),
             # cells where the transition model fell back to its empirical estimate (mle solver failures)
             "model_failed_cells": int(sum(sum(r["curves"]["model_failed_cells"]) for r in results)),
+            # the adaptation loop's guard (DPO with a guard section): rollbacks to the best executed θ
+            "rollbacks": int(sum(e["decision"] == "rollback" for r in results for e in r.get("guard", []))),
         },
         "theta_final": [r["thetas"][-1] for r in results],
         "timing": {

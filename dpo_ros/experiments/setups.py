@@ -76,7 +76,7 @@ def robot_references(config: dict, seed: int, theta: np.ndarray) -> dict:
 
     episodes, steps = config["reference"]["episodes"], config["batch"]["steps"]
     continuous = config["batch"]["mode"] == "continuous"
-    world = dict(config["env"])
+    world = {k: v for k, v in config["env"].items() if k != "fault_at_iteration"}  # each phase from the start
     refs = {}
     for phase, offset in (("prefault", 0.0), ("postfault", world["compass_offset_deg"])):
         returns = robot_policy_returns(theta, {**world, "compass_offset_deg": offset}, seed, episodes, steps,
@@ -112,7 +112,8 @@ def dpo_config(config: dict, gamma: float, horizon: int | None) -> DPOConfig:
                                   solver_workers=d.get("solver_workers", 1))
     return DPOConfig(gamma=gamma, alpha=d["alpha"], lam=d["lam"], model=model, horizon=horizon,
                      epsilon=d["epsilon"], tie_tolerance=d["tie_tolerance"], projection_steps=d["projection_steps"],
-                     projection_patience=d["projection_patience"], projection_targets=d["projection_targets"])
+                     projection_patience=d["projection_patience"], projection_targets=d["projection_targets"],
+                     predict=d.get("predict", False))
 
 
 def make_dpo(config: dict, setup: TaskSetup) -> DPO:

@@ -20,6 +20,17 @@ from .rollout import Rollout
 MODES = ("episodic", "continuous")
 
 
+def world_settings(env: dict, episodes: int, steps: int) -> dict:
+    """The task config's env section as World settings: ``fault_at_iteration`` K (the fault appears with
+    batch K, counted from 0) becomes the world's ``fault_from_step`` K · episodes · steps."""
+    world = {k: v for k, v in env.items() if k != "fault_at_iteration"}
+    iteration = env.get("fault_at_iteration", 0)
+    if not isinstance(iteration, int) or isinstance(iteration, bool) or iteration < 0:
+        raise ValueError(f"env.fault_at_iteration must be an integer >= 0, got {iteration!r}")
+    world["fault_from_step"] = iteration * episodes * steps
+    return world
+
+
 class RobotAdaptation:
     state_dim = len(OBSERVATION_NAMES)
     gamma = 1.0
@@ -29,7 +40,7 @@ class RobotAdaptation:
             raise ValueError(f"batch.mode must be one of {', '.join(MODES)}, got {mode!r}")
         if episodes < 1 or steps < 1:
             raise ValueError(f"batch.episodes and batch.steps must be >= 1, got {episodes}, {steps}")
-        self.world = World(world_config, seed=seed)
+        self.world = World(world_settings(world_config, episodes, steps), seed=seed)
         self.mode, self.steps, self.segments = mode, steps, episodes
         self.action_low, self.action_high = -np.ones(2), np.ones(2)
         self._obs = None

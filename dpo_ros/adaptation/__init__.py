@@ -1,0 +1,5 @@
+"""The adaptation loop shared by the offline runner and the ROS learner: guard, DPO update, decision."""
+from .guard import Guard, GuardConfig, Verdict
+from .loop import AdaptationLoop, Step
+
+__all__ = ["AdaptationLoop", "Guard", "GuardConfig", "Step", "Verdict"]

@@ -1,0 +1,171 @@
+"""The rollback guard: learning never leaves the robot with a policy the evidence says is worse.
+
+Every batch is one measurement of the policy that ran it: the mean of its
+episode (or segment) returns, with the standard error of that mean. The guard
+keeps an *anchor* — the best policy so far that was actually executed, with
+the batches it was measured on — and compares the last ``window`` batches of
+the policies learned since against it:
+
+- significantly worse (the mean of the last ``window`` batches, or of up to
+  ``long_window`` since the anchor, below the anchor's by more than ``z``
+  standard errors of the difference): **roll back** — the anchor is deployed
+  again, as a new policy version of an already executed θ, and its next batch
+  adds to its evidence; where the anchor's newest batches fall below its
+  earlier ones by ``resume_z`` standard errors, the world changed (a fault
+  appeared) and only the newest count;
+- significantly better: the latest executed θ becomes the anchor, measured by
+  the window;
+- after ``max_rollbacks`` rollbacks in a row without a promotion the guard
+  **holds** the anchor and stops deploying updates; it resumes learning when
+  the anchor's own batches show that conditions changed (as above).
+
+Sized from the measured noise of a 10 × 200-step batch (the mean varies by
+≈ 0.2 per batch): window 3, z = 2 gives ≈ 0.45 false rollbacks per 100
+iterations on a stationary sequence and detects a drop of 0.6 within 3
+batches (docs/results.md, test_guard.py). No randomness: a pure function of
+the returns it is shown.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Optional
+
+import numpy as np
+
+VERDICTS = ("learn", "rollback", "hold")
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+    enabled: bool = True
+    window: int = 3  # batches of the learned policies compared with the anchor: fast drops
+    long_window: int = 10  # ... and the mean of up to this many since the anchor: slow drifts
+    z: float = 2.0  # standard errors of the difference that make a change significant
+    max_rollbacks: int = 2  # rollbacks in a row (no promotion between) before the guard holds the anchor
+    resume_z: float = 4.0  # a held anchor's own batches this far below its earlier ones: conditions changed
+    model_check: bool = False  # also refuse a θ' for which the δ-MDP predicts less than for θ (needs dpo.predict)
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.window <= self.long_window or self.max_rollbacks < 1:
+            raise ValueError(f"need 1 <= guard.window <= guard.long_window and guard.max_rollbacks >= 1, got "
+                             f"{self.window}, {self.long_window}, {self.max_rollbacks}")
+        if not (self.z > 0 and self.resume_z > 0):
+            raise ValueError(f"guard.z and guard.resume_z must be > 0, got {self.z}, {self.resume_z}")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    action: str  # learn | rollback | hold
+    reason: str
+    theta: Optional[np.ndarray] = None  # the policy to deploy on rollback or hold
+
+
+@dataclass
+class _Evidence:
+    means: list = field(default_factory=list)
+    variances: list = field(default_factory=list)  # squared standard errors of the batch means
+
+    def add(self, mean: float, variance: float) -> None:
+        self.means.append(mean)
+        self.variances.append(variance)
+
+    def last(self, n: int) -> "_Evidence":
+        return _Evidence(self.means[-n:], self.variances[-n:])
+
+    def head(self, n: int) -> "_Evidence":
+        return _Evidence(self.means[:n], self.variances[:n])
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.means))
+
+    @property
+    def variance(self) -> float:  # of the mean of the batches
+        return float(np.sum(self.variances)) / len(self.variances) ** 2
+
+
+def difference(a: _Evidence, b: _Evidence) -> tuple[float, float]:
+    """(mean of a − mean of b, standard error of that difference)."""
+    return a.mean - b.mean, math.sqrt(a.variance + b.variance)
+
+
+class Guard:
+    def __init__(self, config: GuardConfig) -> None:
+        self.config = config
+        self.anchor_theta: Optional[np.ndarray] = None
+        self.anchor = _Evidence()
+        self.window = _Evidence()
+        self.refresh = False  # the anchor was just redeployed: its next batch is the anchor's own
+        self.rollbacks_in_a_row = 0
+        self.holding = False
+        self.rollbacks = 0
+
+    def observe(self, theta: np.ndarray, returns: np.ndarray) -> Verdict:
+        """The batch ``returns`` (per episode or segment) were collected by ``theta``."""
+        mean = float(np.mean(returns))
+        variance = float(np.var(returns, ddof=1)) / len(returns) if len(returns) > 1 else 0.0
+        if self.anchor_theta is None or self.refresh or self.holding:
+            return self._observe_anchor(theta, mean, variance)
+        self.window.add(mean, variance)
+        cfg = self.config
+        n = len(self.window.means)
+        for size in sorted({min(n, cfg.long_window), cfg.window}):
+            if size < cfg.window or size > n:
+                continue
+            recent = self.window.last(size)
+            diff, se = difference(recent, self.anchor)
+            if diff < -cfg.z * se:
+                return self._rollback(f"the last {size} batches average {recent.mean:.3f}, below the anchor's "
+                                      f"{self.anchor.mean:.3f} by {-diff:.3f} > {cfg.z:g} × SE {se:.3f}")
+        if n < cfg.window:
+            return Verdict("learn", "")
+        recent = self.window.last(cfg.window)
+        diff, se = difference(recent, self.anchor)
+        if diff > cfg.z * se:
+            self.anchor_theta, self.anchor = np.array(theta, float), recent
+            self.window, self.rollbacks_in_a_row = _Evidence(), 0
+            return Verdict("learn", f"promoted: the last {cfg.window} batches average {recent.mean:.3f}, above "
+                                    f"the old anchor by {diff:.3f} > {cfg.z:g} × SE {se:.3f}")
+        return Verdict("learn", "")
+
+    def _observe_anchor(self, theta: np.ndarray, mean: float, variance: float) -> Verdict:
+        """A batch of the anchor itself: the first batch, the one after a rollback, or one while holding."""
+        cfg = self.config
+        if self.anchor_theta is None:
+            self.anchor_theta = np.array(theta, float)
+        self.anchor.add(mean, variance)
+        self.refresh = False
+        n = len(self.anchor.means)
+        for size in range(1, min(cfg.window, n - 1) + 1):  # its newest batches against the earlier: a change?
+            recent, before = self.anchor.last(size), self.anchor.head(n - size)
+            diff, se = difference(recent, before)
+            if diff < -cfg.resume_z * se:
+                self.anchor, self.rollbacks_in_a_row = recent, 0
+                was_holding, self.holding = self.holding, False
+                return Verdict("learn", f"{'resumed' if was_holding else 'anchor re-measured'}: its last {size} "
+                                        f"batches average {recent.mean:.3f}, below its earlier {before.mean:.3f} "
+                                        f"by {-diff:.3f} > {cfg.resume_z:g} × SE {se:.3f} (conditions changed)")
+        return Verdict("hold", "", self.anchor_theta) if self.holding else Verdict("learn", "")
+
+    def _rollback(self, why: str) -> Verdict:
+        self.rollbacks += 1
+        self.rollbacks_in_a_row += 1
+        self.window, self.refresh = _Evidence(), True
+        if self.rollbacks_in_a_row >= self.config.max_rollbacks:
+            self.holding = True
+            why += f"; {self.rollbacks_in_a_row} rollbacks in a row: holding the anchor, updates paused"
+        return Verdict("rollback", why, self.anchor_theta)
+
+    # -- persistence (the ROS learner resumes from its run directory) ----------
+    def state_dict(self) -> dict:
+        return {"anchor_theta": None if self.anchor_theta is None else self.anchor_theta.tolist(),
+                "anchor": asdict(self.anchor), "window": asdict(self.window), "refresh": self.refresh,
+                "rollbacks_in_a_row": self.rollbacks_in_a_row, "holding": self.holding, "rollbacks": self.rollbacks}
+
+    def load_state_dict(self, state: dict) -> None:
+        theta = state["anchor_theta"]
+        self.anchor_theta = None if theta is None else np.asarray(theta, float)
+        self.anchor, self.window = _Evidence(**state["anchor"]), _Evidence(**state["window"])
+        self.refresh, self.holding = state["refresh"], state["holding"]
+        self.rollbacks_in_a_row, self.rollbacks = state["rollbacks_in_a_row"], state["rollbacks"]

@@ -1,0 +1,54 @@
+"""One iteration of online adaptation, the same offline and over ROS: guard → DPO.update → decision.
+
+The caller collects a batch with ``loop.theta``, hands it to ``step`` and
+deploys the θ of the returned ``Step`` (the offline runner by running the next
+batch with it, the ROS learner through the controller's validated parameter
+service). A rollback deploys a θ that was already executed, so the invariant
+"every command is clip(θ_v s) of a validated version v" needs no exception.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from ..core import DPO, Batch, UpdateReport
+from .guard import Guard, Verdict
+
+DECISIONS = ("update", "kept", "rollback", "hold")
+
+
+@dataclass(frozen=True)
+class Step:
+    theta: np.ndarray  # the policy for the next batch
+    decision: str  # update: θ' deployed; kept: θ' refused, θ stays; rollback / hold: the guard's anchor
+    reason: str
+    report: Optional[UpdateReport]  # None when the guard skipped the update
+
+
+class AdaptationLoop:
+    def __init__(self, dpo: DPO, guard: Optional[Guard] = None) -> None:
+        self.dpo = dpo
+        self.guard = guard
+        if guard is not None and guard.config.model_check and not dpo.config.predict:
+            raise ValueError("guard.model_check needs dpo.predict: true (the δ-MDP's prediction for θ and θ')")
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.dpo.theta
+
+    def step(self, batch: Batch, returns: np.ndarray) -> Step:
+        """``batch`` was collected by ``self.theta``; ``returns`` are its per-episode (or segment) returns."""
+        executed = self.dpo.theta.copy()
+        verdict = self.guard.observe(executed, returns) if self.guard is not None else Verdict("learn", "")
+        if verdict.action != "learn":
+            self.dpo.theta = verdict.theta.copy()
+            return Step(self.dpo.theta.copy(), verdict.action, verdict.reason, None)
+        theta, report = self.dpo.update(batch)
+        model_check = self.guard is not None and self.guard.config.model_check
+        if model_check and report.predicted_after < report.predicted_before:
+            self.dpo.theta = executed
+            return Step(executed, "kept", f"the δ-MDP predicts {report.predicted_after:.4f} for θ' against "
+                                          f"{report.predicted_before:.4f} for θ: not deployed", report)
+        return Step(theta, "update", verdict.reason, report)

@@ -1,0 +1,72 @@
+"""The fault suite's table (faults.md) and figure (faults.png) from its rows."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _num(value, spec=".2f") -> str:
+    return "–" if value is None else format(value, spec)
+
+
+def markdown_table(rows: list[dict]) -> str:
+    lines = ["| algo | mode | offset | recovery (95 % CI) | mean over iterations | final | pre-fault | post-fault "
+             "(SE) | lowest batch | worst seed final | seeds below fault | rollbacks | random actions |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ci = "" if r["recovery_ci"] is None else f" ({r['recovery_ci'][0]:.2f}–{r['recovery_ci'][1]:.2f})"
+        rec = _num(r["recovery"]) + ci if r["recovery"] is not None else \
+            f"n/a (final − pre-fault {r['final_minus_prefault']:+.3f})"
+        lines.append(f"| {r['algo']} | {r['mode']} | {r['offset']:g}° | {rec} | {r['mean_over_iterations']:.3f} | "
+                     f"{r['final']:.3f} | {r['prefault']:.3f} | {r['postfault']:.3f} ({r['postfault_se']:.3f}) | "
+                     f"{r['lowest_batch']:.3f} | {r['worst_seed_final']:.3f} | {r['seeds_below_fault']} | "
+                     f"{r['rollbacks']} | {r['random_actions']:,} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_suite(rows: list[dict], out: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    offsets = sorted({r["offset"] for r in rows})
+    series = sorted({(r["algo"], r["mode"]) for r in rows})
+    fig, axes = plt.subplots(1, 1 + len(offsets), figsize=(4.2 * (1 + len(offsets)), 3.6))
+    ax = axes[0]
+    for k, (algo, mode) in enumerate(series):
+        pts = [r for r in rows if (r["algo"], r["mode"]) == (algo, mode) and r["recovery"] is not None]
+        x = np.array([r["offset"] for r in pts]) + (k - (len(series) - 1) / 2) * 1.2
+        y = np.array([r["recovery"] for r in pts])
+        err = np.array([[r["recovery"] - r["recovery_ci"][0], r["recovery_ci"][1] - r["recovery"]] for r in pts]).T
+        ax.errorbar(x, y, yerr=err if len(pts) else None, fmt="o", capsize=3, label=f"{algo}, {mode}")
+    ax.axhline(1.0, color="k", ls="--", lw=0.8)
+    ax.axhline(0.0, color="r", ls=":", lw=0.8)
+    ax.set_xlabel("compass offset (°)")
+    ax.set_ylabel("recovery (mean over seeds, 95 % CI)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    for ax, offset in zip(axes[1:], offsets):
+        for algo, mode in series:
+            for r in rows:
+                if (r["algo"], r["mode"], r["offset"]) == (algo, mode, offset):
+                    line, = ax.plot(np.arange(1, len(r["mean_curve"]) + 1), r["mean_curve"], lw=1.1,
+                                    label=f"{algo}, {mode}")
+                    ax.axhline(r["postfault"], color=line.get_color(), ls=":", lw=0.8)
+                    ax.axhline(r["prefault"], color=line.get_color(), ls="--", lw=0.8)
+        ax.set_title(f"offset {offset:g}° (dashed: pre-fault, dotted: post-fault)", fontsize=8)
+        ax.set_xlabel("iteration")
+        ax.grid(alpha=0.3)
+    axes[1].set_ylabel("return per 200 steps (mean over seeds)")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def write_report(rows: list[dict], out: Path) -> None:
+    (out / "faults.md").write_text(markdown_table(rows))
+    plot_suite(rows, out / "faults.png")
+    print(markdown_table(rows), end="", flush=True)
+    print(f"-> {out / 'faults.json'}, {out / 'faults.md'}, {out / 'faults.png'}", flush=True)

@@ -1,0 +1,108 @@
+"""The fault suite: every (algorithm, batch mode, compass offset) on the same seeds, one row each.
+
+``python -m dpo_ros.experiments faults --algos dpo pgpe --offsets -35 -20 0 20 35
+--modes episodic continuous --seeds 10 --out DIR`` runs each combination into
+``DIR/runs/<algo>-<mode>-<offset>`` (resumable: finished seeds are kept there),
+then writes ``DIR/faults.json`` (the rows below), ``DIR/faults.md`` and
+``DIR/faults.png``. PGPE draws one θ per episode; a continuous stream has no
+episodes to give each draw, so PGPE runs only in episodic mode.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from .config import resolve_config
+from .recovery import recovery
+from .runner import load_seed_results, run_experiment, write_json_atomic
+
+BOOTSTRAP_SAMPLES = 2000
+EPISODIC_ONLY = ("pgpe",)
+
+
+def combinations(algos, modes, offsets) -> list[tuple[str, str, float]]:
+    return [(a, m, float(o)) for a in algos for m in modes for o in offsets
+            if m == "episodic" or a not in EPISODIC_ONLY]
+
+
+def run_name(algo: str, mode: str, offset: float) -> str:
+    return f"{algo}-{mode}-{offset:g}"
+
+
+def suite_config(algo: str, mode: str, offset: float, sets: list[str], iterations: Optional[int]) -> dict:
+    config = resolve_config("robot-adaptation", algo, list(sets) + [f"batch.mode={mode}",
+                                                                   f"env.compass_offset_deg={offset}"])
+    if iterations is not None:
+        config["iterations"] = iterations
+    return config
+
+
+def bootstrap_ci(values: np.ndarray, level: float = 0.95) -> list[float]:
+    """Percentile bootstrap interval of the mean over seeds (fixed generator: the same rows, the same CI)."""
+    rng = np.random.default_rng(0)
+    means = values[rng.integers(0, len(values), size=(BOOTSTRAP_SAMPLES, len(values)))].mean(axis=1)
+    tail = (1 - level) / 2 * 100
+    return [float(np.percentile(means, tail)), float(np.percentile(means, 100 - tail))]
+
+
+def suite_row(algo: str, mode: str, offset: float, results: list[dict], tail: int = 10) -> dict:
+    """The fault-suite statistics of one combination from its seeds' results."""
+    returns = np.array([r["curves"]["return"] for r in results])
+    refs = [r["references"] for r in results]
+    finals = returns[:, -tail:].mean(axis=1)
+    post = np.array([f["postfault_return"] for f in refs])
+    post_se = np.array([f["postfault_se"] for f in refs])
+    pre = np.array([f["prefault_return"] for f in refs])
+    per_seed = [recovery(final, f)[0] for final, f in zip(finals, refs)]
+    defined = all(r is not None for r in per_seed)
+    rec = np.array(per_seed, float) if defined else None
+    lowest = returns.mean(axis=0).min()
+    row = {
+        "algo": algo, "mode": mode, "offset": offset, "seeds": [r["seed"] for r in results],
+        "iterations": int(returns.shape[1]),
+        "recovery": float(rec.mean()) if defined else None,
+        "recovery_ci": bootstrap_ci(rec) if defined else None,
+        "recovery_per_seed": [None if r is None else float(r) for r in per_seed],
+        "mean_over_iterations": float(returns.mean()), "final": float(finals.mean()),
+        "prefault": float(pre.mean()), "postfault": float(post.mean()), "postfault_se": float(post_se.mean()),
+        "lowest_batch": float(lowest), "worst_seed_final": float(finals.min()),
+        # never worse than the fault: each seed's last batches against its own post-fault return − 1 SE
+        "seeds_below_fault": int(np.sum(finals < post - post_se)),
+        "lowest_batch_below_fault": bool(lowest < post.mean() - post_se.mean()),
+        "final_minus_prefault": float((finals - pre).mean()),
+        "seeds_below_prefault": int(np.sum(finals < pre - np.array([f["prefault_se"] for f in refs]))),
+        "rollbacks": int(sum(e["decision"] == "rollback" for r in results for e in r.get("guard", []))),
+        "random_actions": int(sum(sum(r["curves"]["random_actions"]) for r in results)),
+        "mean_curve": returns.mean(axis=0).tolist(),
+    }
+    return row
+
+
+def run_suite(algos, modes, offsets, seeds: list[int], out: Path, sets=(), iterations=None,
+              workers: Optional[int] = None) -> list[dict]:
+    """Run (or resume) every combination, then write faults.json, faults.md and faults.png."""
+    from .fault_report import write_report
+
+    combos = combinations(algos, modes, offsets)
+    skipped = [a for a in algos if a in EPISODIC_ONLY and "continuous" in modes]
+    if skipped:
+        print(f"{', '.join(skipped)}: episodic only (one θ drawn per episode; a continuous stream has none)",
+              flush=True)
+    rows = []
+    for n, (algo, mode, offset) in enumerate(combos, 1):
+        config = suite_config(algo, mode, offset, sets, iterations)
+        run_dir = out / "runs" / run_name(algo, mode, offset)
+        print(f"[{n}/{len(combos)}] {run_name(algo, mode, offset)}", flush=True)
+        run_experiment(config, seeds, run_dir, workers=workers, resume=True)
+        done = load_seed_results(config, seeds, run_dir)
+        rows.append(suite_row(algo, mode, offset, [done[s] for s in seeds]))
+        write_json_atomic(out / "faults.json", {"rows": rows, "sets": list(sets)})
+    write_report(rows, out)
+    return rows
+
+
+def load_rows(out: Path) -> list[dict]:
+    return json.loads((out / "faults.json").read_text())["rows"]

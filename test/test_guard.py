@@ -1,0 +1,86 @@
+"""The rollback guard: sized from the measured batch noise, it rolls back harmful θ and leaves a stationary one be."""
+import numpy as np
+import pytest
+
+from dpo_ros.adaptation import AdaptationLoop, Guard, GuardConfig
+
+SD = 0.63  # per-episode spread: a 10-episode batch mean varies by ≈ 0.2, as measured on the robot
+
+
+def batch(rng, mean):
+    return rng.normal(mean, SD, 10)
+
+
+def drive(guard, levels, rng):
+    """Feed batches; θ is the iteration count, the anchor's θ is what a rollback returns. Returns verdicts."""
+    theta, out = np.zeros(1), []
+    for t, level in enumerate(levels):
+        v = guard.observe(theta, batch(rng, level(theta)))
+        out.append(v)
+        theta = v.theta if v.action != "learn" else np.array([t + 1.0])
+    return out
+
+
+def test_a_planted_harmful_theta_is_rolled_back_within_three_batches():
+    # θ0 scores 0, every learned θ scores −1.5 (the compass columns rotated a further 30° drop the robot's
+    # return by more than that): the first window of 3 batches must call for the rollback, to θ0.
+    for seed in range(20):
+        verdicts = drive(Guard(GuardConfig()), [lambda th: 0.0 if th[0] == 0 else -1.5] * 6,
+                         np.random.default_rng(seed))
+        first = next(i for i, v in enumerate(verdicts) if v.action == "rollback")
+        assert first <= 3 and np.array_equal(verdicts[first].theta, [0.0])
+
+
+def test_a_stationary_sequence_triggers_few_false_rollbacks():
+    # Every θ as good as θ0: stated rate ≈ 0.75 false rollbacks per 100 iterations (docs/results.md).
+    counts = [sum(v.action == "rollback" for v in drive(Guard(GuardConfig()), [lambda th: 0.0] * 100,
+                                                         np.random.default_rng(seed)))
+              for seed in range(200)]
+    assert np.mean(counts) < 1.2
+
+
+def test_repeated_rollbacks_hold_the_anchor_until_conditions_change():
+    guard, rng, theta = Guard(GuardConfig()), np.random.default_rng(3), np.zeros(1)
+    verdicts = drive(guard, [lambda th: 0.0 if th[0] == 0 else -1.5] * 30, rng)
+    actions = [v.action for v in verdicts]
+    assert actions.count("rollback") == 2 and actions[-1] == "hold" and guard.holding
+    # the world changes (a fault appears): the held anchor's own batches drop, and learning resumes
+    after = [guard.observe(theta, batch(rng, -3.0)) for _ in range(3)]
+    assert any("conditions changed" in v.reason for v in after) and not guard.holding
+    assert guard.anchor.mean < -2.0  # the anchor is measured afresh under the new conditions
+
+
+def test_an_improving_learner_promotes_its_anchor():
+    guard = Guard(GuardConfig())
+    verdicts = drive(guard, [lambda th: min(th[0] * 0.05, 1.0)] * 60, np.random.default_rng(4))
+    assert any(v.reason.startswith("promoted") for v in verdicts)
+    assert guard.anchor.mean > 0.5 and guard.anchor_theta[0] > 10
+
+
+def test_state_round_trip_continues_identically():
+    a, b = Guard(GuardConfig()), Guard(GuardConfig())
+    levels = [lambda th: 0.0 if th[0] == 0 else -0.8] * 12
+    drive(a, levels[:7], np.random.default_rng(9))
+    drive(b, levels[:7], np.random.default_rng(9))
+    c = Guard(GuardConfig())
+    c.load_state_dict(b.state_dict())
+    rng_a, rng_c = np.random.default_rng(10), np.random.default_rng(10)
+    for _ in range(5):
+        va, vc = a.observe(np.ones(1), batch(rng_a, -0.8)), c.observe(np.ones(1), batch(rng_c, -0.8))
+        assert (va.action, va.reason) == (vc.action, vc.reason)
+
+
+@pytest.mark.parametrize("bad", [{"window": 0}, {"window": 11, "long_window": 10}, {"z": 0}, {"max_rollbacks": 0}])
+def test_config_validation(bad):
+    with pytest.raises(ValueError):
+        GuardConfig(**bad)
+
+
+def test_model_check_needs_predictions():
+    from dpo_ros.experiments.config import resolve_config
+    from dpo_ros.experiments.setups import make_dpo, task_setup
+
+    config = resolve_config("robot-adaptation", "dpo", ["dpo.predict=false"])
+    dpo = make_dpo(config, task_setup(config, 0))
+    with pytest.raises(ValueError, match="dpo.predict"):
+        AdaptationLoop(dpo, Guard(GuardConfig(model_check=True)))
