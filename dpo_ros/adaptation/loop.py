@@ -52,3 +52,20 @@ class AdaptationLoop:
             return Step(executed, "kept", f"the δ-MDP predicts {report.predicted_after:.4f} for θ' against "
                                           f"{report.predicted_before:.4f} for θ: not deployed", report)
         return Step(theta, "update", verdict.reason, report)
+
+
+def step_records(iteration: int, step: Step) -> tuple[Optional[dict], Optional[dict]]:
+    """(guard log entry or None, calibration entry or None) of one step, as runs record them.
+
+    The guard log keeps what is not a plain deployed update (rollbacks, holds, refused updates, promotions);
+    the calibration entry what the δ-MDP predicted for the batch's θ and for θ' — the next batch's return
+    is what was realised.
+    """
+    guard = None
+    if step.decision != "update" or step.reason:
+        guard = {"iteration": iteration, "decision": step.decision, "reason": step.reason}
+    calibration = None
+    if step.report is not None and step.report.predicted_before is not None:
+        calibration = {"iteration": iteration, "predicted_before": step.report.predicted_before,
+                       "predicted_after": step.report.predicted_after}
+    return guard, calibration

@@ -1,4 +1,4 @@
-"""The fault suite's table (faults.md) and figure (faults.png) from its rows."""
+"""The fault suite's table (faults.md), figure (faults.png) and model calibration (calibration.png)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -65,8 +65,43 @@ def plot_suite(rows: list[dict], out: Path) -> Path:
     return out
 
 
-def write_report(rows: list[dict], out: Path) -> None:
+def plot_calibration(results: dict[str, list[dict]], out: Path) -> Path:
+    """One panel per run with predictions: the δ-MDP's predicted change of the return against the realised."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .faults import calibration_pairs
+
+    runs = {name: calibration_pairs(res) for name, res in results.items()}
+    runs = {name: pr for name, pr in runs.items() if len(pr[0])}
+    if not runs:
+        return out
+    cols = min(4, len(runs))
+    rows = -(-len(runs) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.0 * rows), squeeze=False)
+    for ax, (name, (predicted, realised)) in zip(axes.flat, runs.items()):
+        ax.scatter(predicted, realised, s=4, alpha=0.4)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.axvline(0, color="k", lw=0.5)
+        corr = np.corrcoef(predicted, realised)[0, 1] if len(predicted) > 2 else float("nan")
+        ax.set_title(f"{name}: r = {corr:.2f}", fontsize=8)
+        ax.set_xlabel("predicted change (δ-MDP)", fontsize=7)
+        ax.set_ylabel("realised change (next batch)", fontsize=7)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(runs):]:
+        ax.set_visible(False)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def write_report(rows: list[dict], out: Path, results: dict[str, list[dict]]) -> None:
     (out / "faults.md").write_text(markdown_table(rows))
     plot_suite(rows, out / "faults.png")
+    plot_calibration(results, out / "calibration.png")
     print(markdown_table(rows), end="", flush=True)
-    print(f"-> {out / 'faults.json'}, {out / 'faults.md'}, {out / 'faults.png'}", flush=True)
+    print(f"-> {out / 'faults.json'}, {out / 'faults.md'}, {out / 'faults.png'}, {out / 'calibration.png'}",
+          flush=True)

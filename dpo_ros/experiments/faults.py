@@ -4,7 +4,8 @@
 --modes episodic continuous --seeds 10 --out DIR`` runs each combination into
 ``DIR/runs/<algo>-<mode>-<offset>`` (resumable: finished seeds are kept there),
 then writes ``DIR/faults.json`` (the rows below), ``DIR/faults.md`` and
-``DIR/faults.png``. PGPE draws one θ per episode; a continuous stream has no
+``DIR/faults.png`` and, for DPO, ``DIR/calibration.png`` (predicted against
+realised return changes of every update). PGPE draws one θ per episode; a continuous stream has no
 episodes to give each draw, so PGPE runs only in episodic mode.
 """
 from __future__ import annotations
@@ -48,6 +49,19 @@ def bootstrap_ci(values: np.ndarray, level: float = 0.95) -> list[float]:
     return [float(np.percentile(means, tail)), float(np.percentile(means, 100 - tail))]
 
 
+def calibration_pairs(results: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+    """(predicted, realised) return changes of every update that has a next batch, over all seeds: what the
+    δ-MDP predicted θ' would gain over the batch's θ, and what the next batch scored over this one."""
+    predicted, realised = [], []
+    for r in results:
+        returns = r["curves"]["return"]
+        for c in r.get("calibration", []):
+            if c["iteration"] + 1 < len(returns):
+                predicted.append(c["predicted_after"] - c["predicted_before"])
+                realised.append(returns[c["iteration"] + 1] - returns[c["iteration"]])
+    return np.array(predicted), np.array(realised)
+
+
 def suite_row(algo: str, mode: str, offset: float, results: list[dict], tail: int = 10) -> dict:
     """The fault-suite statistics of one combination from its seeds' results."""
     returns = np.array([r["curves"]["return"] for r in results])
@@ -78,6 +92,11 @@ def suite_row(algo: str, mode: str, offset: float, results: list[dict], tail: in
         "random_actions": int(sum(sum(r["curves"]["random_actions"]) for r in results)),
         "mean_curve": returns.mean(axis=0).tolist(),
     }
+    predicted, realised = calibration_pairs(results)
+    if len(predicted) > 2:
+        row["calibration"] = {"updates": int(len(predicted)), "predicted_gain_mean": float(predicted.mean()),
+                              "realised_gain_mean": float(realised.mean()),
+                              "correlation": float(np.corrcoef(predicted, realised)[0, 1])}
     return row
 
 
@@ -91,16 +110,17 @@ def run_suite(algos, modes, offsets, seeds: list[int], out: Path, sets=(), itera
     if skipped:
         print(f"{', '.join(skipped)}: episodic only (one θ drawn per episode; a continuous stream has none)",
               flush=True)
-    rows = []
+    rows, results = [], {}
     for n, (algo, mode, offset) in enumerate(combos, 1):
         config = suite_config(algo, mode, offset, sets, iterations)
         run_dir = out / "runs" / run_name(algo, mode, offset)
         print(f"[{n}/{len(combos)}] {run_name(algo, mode, offset)}", flush=True)
         run_experiment(config, seeds, run_dir, workers=workers, resume=True)
         done = load_seed_results(config, seeds, run_dir)
-        rows.append(suite_row(algo, mode, offset, [done[s] for s in seeds]))
+        results[run_name(algo, mode, offset)] = [done[s] for s in seeds]
+        rows.append(suite_row(algo, mode, offset, results[run_name(algo, mode, offset)]))
         write_json_atomic(out / "faults.json", {"rows": rows, "sets": list(sets)})
-    write_report(rows, out)
+    write_report(rows, out, results)
     return rows
 
 

@@ -12,6 +12,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..adaptation import step_records
 from .agents import make_agent
 from .recovery import recovery
 from .setups import task_setup
@@ -51,13 +52,10 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
         curves["random_actions"].append(int(agent.random_actions(ro)))
         curves["model_failed_cells"].append(getattr(agent, "model_failed_cells", 0))
         thetas.append(agent.theta.tolist())
-        step = getattr(agent, "last_step", None)
-        if step is not None:
-            if step.decision != "update" or step.reason:
-                guard_log.append({"iteration": iteration, "decision": step.decision, "reason": step.reason})
-            if step.report is not None and step.report.predicted_before is not None:
-                calibration.append({"iteration": iteration, "predicted_before": step.report.predicted_before,
-                                    "predicted_after": step.report.predicted_after})
+        if getattr(agent, "last_step", None) is not None:
+            entry, calibrated = step_records(iteration, agent.last_step)
+            guard_log += [entry] if entry else []
+            calibration += [calibrated] if calibrated else []
         if dims and hasattr(agent, "visitation") and iteration in (0, config["iterations"] - 1):
             visits["first" if iteration == 0 else "last"] = agent.visitation(ro, dims).tolist()
         if progress is not None:

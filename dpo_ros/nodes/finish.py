@@ -10,7 +10,8 @@ from .run_store import RunStore
 def finish_run(store: RunStore, config: dict, history: dict, references: dict) -> dict:
     iterations = len(history["return"])
     result = {"seed": config["seed"], "thetas": history["thetas"], "visitation": history["visitation"],
-              "references": references,
+              "references": references, "guard": history.get("guard", []),
+              "calibration": history.get("calibration", []),
               "curves": {"return": history["return"], "failures": [0] * iterations,
                          "update_seconds": history["update_seconds"], "sample_seconds": history["sample_seconds"],
                          "random_actions": [0] * iterations, "model_failed_cells": [0] * iterations}}

@@ -31,6 +31,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from ..adaptation import step_records
 from ..experiments.agents import DPO_VARIANTS, DPOAgent
 from ..experiments.config import resolve_config
 from ..experiments.recovery import recovery_text
@@ -119,11 +120,13 @@ class Learner(Node):
         if state is None:
             self.iteration, self.version, self.next_episode = 0, 0, 0
             self.history = {"return": [], "update_seconds": [], "sample_seconds": [], "thetas": [
-                self.agent.theta.tolist()], "visitation": {}}
+                self.agent.theta.tolist()], "visitation": {}, "guard": [], "calibration": []}
         else:
             self.iteration, self.version, self.history = state["iteration"], state["version"], state["history"]
             self.next_episode = state["next_episode"]
             self.agent.dpo.theta = np.asarray(state["theta"], float)
+            if self.agent.loop.guard is not None:
+                self.agent.loop.guard.load_state_dict(state["guard"])
             if state["grid_low"] is not None:
                 self.agent.dpo.grid.set_bounds(np.asarray(state["grid_low"]), np.asarray(state["grid_high"]))
         self.batch = self.store.episodes(self.iteration)
@@ -136,7 +139,8 @@ class Learner(Node):
             "iteration": self.iteration, "version": self.version, "next_episode": self.next_episode,
             "theta": self.agent.theta.tolist(),
             "grid_low": None if grid.low is None else grid.low.tolist(),
-            "grid_high": None if grid.high is None else grid.high.tolist(), "history": self.history})
+            "grid_high": None if grid.high is None else grid.high.tolist(), "history": self.history,
+            "guard": None if self.agent.loop.guard is None else self.agent.loop.guard.state_dict()})
 
     # -- topic callbacks: buffer only --------------------------------------
     def _on_transition(self, msg: Float64MultiArray) -> None:
@@ -307,12 +311,18 @@ class Learner(Node):
             self.agent.dpo.theta = self.theta_before  # the controller keeps the old θ: so does the learner
             self.get_logger().error(f"controller rejected θ of iteration {self.iteration}: {reason}")
         returns = self.setup.returns(self.current_rollout)
-        report = self.agent.last_report
+        step = self.agent.last_step
         self.store.save_theta_record(self.iteration, {
             "iteration": self.iteration, "theta": self.proposed.tolist(), "accepted": accepted, "reason": reason,
             "version": self.version, "return": float(np.mean(returns)), "update_seconds": self.update_seconds,
-            "report": report.as_dict()})
+            "decision": step.decision, "guard_reason": step.reason,
+            "report": None if step.report is None else step.report.as_dict()})
         h = self.history
+        entry, calibrated = step_records(self.iteration, step)
+        h["guard"] += [entry] if entry else []
+        h["calibration"] += [calibrated] if calibrated else []
+        if step.decision in ("rollback", "kept") or step.reason:
+            self.get_logger().warn(f"iteration {self.iteration}: {step.decision}: {step.reason}")
         h["return"].append(float(np.mean(returns)))
         h["update_seconds"].append(self.update_seconds)
         h["sample_seconds"].append(self.collected)
@@ -324,7 +334,9 @@ class Learner(Node):
         self.iteration += 1
         self.batch = {}
         self._save_state()
-        self._print_progress(h["return"][-1], "" if accepted else "  (unchanged)" if not changed else "  (rejected)")
+        note = "  (rejected)" if changed and not accepted else \
+            {"rollback": "  (rollback)", "hold": "  (holding)"}.get(step.decision, "" if accepted else "  (unchanged)")
+        self._print_progress(h["return"][-1], note)
         self.batch_started = time.monotonic()
         if self.iteration >= self.config["iterations"]:
             self.phase = "done"
