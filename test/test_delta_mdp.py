@@ -372,3 +372,11 @@ def test_evaluating_the_greedy_policy_gives_the_planned_values(seed, gamma):
         members = np.flatnonzero(mdp.sample_cell == cell)
         greedy[members[np.argmax(res.q[members])]] = 1.0
     np.testing.assert_allclose(evaluate_policy(mdp, greedy, gamma, 1e-12), res.values, atol=1e-8)
+
+
+def test_own_rewards_give_each_abstract_action_its_sample_reward():
+    # Cell means would be (-1 -1 10)/3 = 8/3 for a0..a2 and -1 for a3, a4; own rewards are R itself.
+    cell = build_point_mdp(hand_batch(), hand_grid(), TaskModel()).reward
+    own = build_point_mdp(hand_batch(), hand_grid(), TaskModel(own_rewards=True)).reward
+    np.testing.assert_allclose(cell, [8 / 3, 8 / 3, 8 / 3, -1, -1])
+    np.testing.assert_array_equal(own, R)

@@ -32,6 +32,7 @@ dpo:
   projection_steps: 1000      # Adam steps of the projection at most
   projection_patience: 100    # ... stopping once this many in a row found no lower loss
   projection_targets: nearest  # thesis; shifted: plus each sample's deviation from its cell's mean action (core/projection.py)
+  rewards: cell           # R(X, a_j): the mean reward of the cell (thesis §6.3) or own: sample j's reward
   predict: true           # the δ-MDP's value of θ and θ' for every update: the calibration record
 guard:                    # dpo_ros/adaptation/guard.py: roll back to the best executed θ when batches say worse
   enabled: true

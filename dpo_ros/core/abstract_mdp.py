@@ -26,6 +26,9 @@ class TaskModel:
 
     reward_fn: Optional[RewardFn] = None
     terminal_fn: Optional[TerminalFn] = None
+    # Without reward_fn: the reward of abstract action j is the real sample's own r_j (L_Δ = 0 applied to the
+    # reward as to the transition) instead of the mean reward of its cell.
+    own_rewards: bool = False
 
 
 @dataclass(frozen=True)
@@ -69,13 +72,15 @@ class AbstractMDP:
 class CellIndex:
     """Maps states of a batch to visited-cell indices and successor columns."""
 
-    def __init__(self, batch: Batch, grid: StateGrid) -> None:
+    def __init__(self, batch: Batch, grid: StateGrid, own_rewards: bool = False) -> None:
         self.grid = grid
         flat = grid.cells(batch.states)
         self.cell_ids, self.sample_cell = np.unique(flat, return_inverse=True)
         self.samples_per_cell = np.bincount(self.sample_cell, minlength=len(self.cell_ids)).astype(np.float64)
-        self.mean_cell_reward = np.bincount(self.sample_cell, weights=batch.rewards,
-                                            minlength=len(self.cell_ids)) / self.samples_per_cell
+        mean_cell_reward = np.bincount(self.sample_cell, weights=batch.rewards,
+                                       minlength=len(self.cell_ids)) / self.samples_per_cell
+        # R(X, a_j) without a reward function (TaskModel.own_rewards)
+        self.action_reward = batch.rewards.copy() if own_rewards else mean_cell_reward[self.sample_cell]
 
     @property
     def n_cells(self) -> int:

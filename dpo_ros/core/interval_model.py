@@ -29,7 +29,7 @@ def build_interval_mdp(batch: Batch, grid: StateGrid, task: TaskModel, lipschitz
                        chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> AbstractMDP:
     if lipschitz < 0:
         raise ValueError(f"interval model needs lipschitz >= 0, got {lipschitz}")
-    index = CellIndex(batch, grid)
+    index = CellIndex(batch, grid, task.own_rewards)
     n, n_cols = len(batch), index.n_cells + 2
     low_parts, high_parts = [], []
     reward_sum = np.zeros(n) if task.reward_fn is not None else None

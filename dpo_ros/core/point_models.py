@@ -55,7 +55,7 @@ def successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, next_state:
     of the δ-MDP, or with ``by_grid_cell`` flat grid ids (``grid.n_cells`` for
     terminal), which keep apart the unvisited cells the δ-MDP lumps together.
     """
-    index = CellIndex(batch, grid)
+    index = CellIndex(batch, grid, task.own_rewards)
     n = len(batch)
     rows, cols, counts = [], [], []
     reward_sum = np.zeros(n) if task.reward_fn is not None else None
@@ -92,5 +92,5 @@ def build_point_mdp(batch: Batch, grid: StateGrid, task: TaskModel, next_state: 
 
 def cell_or_sample_reward(index: CellIndex, reward_sum: Optional[np.ndarray], per_action: np.ndarray) -> np.ndarray:
     if reward_sum is None:
-        return index.mean_cell_reward[index.sample_cell]
+        return index.action_reward
     return reward_sum / per_action

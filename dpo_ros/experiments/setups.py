@@ -64,7 +64,11 @@ def robot_setup(config: dict, seed: int) -> TaskSetup:
     env = RobotAdaptation(config["env"], seed, b["episodes"], b["steps"], b["mode"])
     policy = LinearPolicy(env.state_dim, env.action_low, env.action_high)
     theta0 = robot_theta0(config["policy"]["theta0"])
-    return TaskSetup(env=env, policy=policy, theta0=policy.check_theta(theta0), task_model=TaskModel(),
+    rewards = config["dpo"].get("rewards", "cell")
+    if rewards not in ("cell", "own"):
+        raise ValueError(f"dpo.rewards must be cell or own, got {rewards!r}")
+    return TaskSetup(env=env, policy=policy, theta0=policy.check_theta(theta0),
+                     task_model=TaskModel(own_rewards=rewards == "own"),
                      episodes=env.episodes_per_batch, collect=lambda behaviour, rng: env.collect(behaviour),
                      returns=env.segment_returns, references=partial(robot_references, config, seed, theta0))
 
