@@ -25,7 +25,7 @@ def test_a_planted_harmful_theta_is_rolled_back_within_three_batches():
     # θ0 scores 0, every learned θ scores −1.5 (the compass columns rotated a further 30° drop the robot's
     # return by more than that): the first window of 3 batches must call for the rollback, to θ0.
     for seed in range(20):
-        verdicts = drive(Guard(GuardConfig()), [lambda th: 0.0 if th[0] == 0 else -1.5] * 6,
+        verdicts = drive(Guard(GuardConfig()), [harmful] * 6,
                          np.random.default_rng(seed))
         first = next(i for i, v in enumerate(verdicts) if v.action == "rollback")
         assert first <= 3 and np.array_equal(verdicts[first].theta, [0.0])
@@ -39,10 +39,22 @@ def test_a_stationary_sequence_triggers_few_false_rollbacks():
     assert np.mean(counts) < 1.2
 
 
-def test_repeated_rollbacks_hold_the_anchor_until_conditions_change():
-    guard, rng, theta = Guard(GuardConfig()), np.random.default_rng(3), np.zeros(1)
-    verdicts = drive(guard, [lambda th: 0.0 if th[0] == 0 else -1.5] * 30, rng)
-    actions = [v.action for v in verdicts]
+def harmful(th):
+    return 0.0 if th[0] == 0 else -1.5
+
+
+def test_repeated_rollbacks_hold_the_anchor_for_hold_batches_then_learning_is_tried_again():
+    guard = Guard(GuardConfig(hold_batches=10))
+    actions = [v.action for v in drive(guard, [harmful] * 40, np.random.default_rng(3))]
+    second = [i for i, a in enumerate(actions) if a == "rollback"][1]
+    # the anchor runs the 10 batches after the second rollback; the tenth lets learning start again
+    assert actions[second + 1:second + 10] == ["hold"] * 9 and actions[second + 10] == "learn"
+    assert actions.count("rollback") >= 3  # the next attempt fails as well and is rolled back
+
+
+def test_a_held_anchor_resumes_at_once_when_conditions_change():
+    guard, rng, theta = Guard(GuardConfig(hold_batches=50)), np.random.default_rng(3), np.zeros(1)
+    actions = [v.action for v in drive(guard, [harmful] * 15, rng)]
     assert actions.count("rollback") == 2 and actions[-1] == "hold" and guard.holding
     # the world changes (a fault appears): the held anchor's own batches drop, and learning resumes
     after = [guard.observe(theta, batch(rng, -3.0)) for _ in range(3)]
@@ -70,7 +82,8 @@ def test_state_round_trip_continues_identically():
         assert (va.action, va.reason) == (vc.action, vc.reason)
 
 
-@pytest.mark.parametrize("bad", [{"window": 0}, {"window": 11, "long_window": 10}, {"z": 0}, {"max_rollbacks": 0}])
+@pytest.mark.parametrize("bad", [{"window": 0}, {"window": 11, "long_window": 10}, {"z": 0}, {"max_rollbacks": 0},
+                                 {"hold_batches": 0}])
 def test_config_validation(bad):
     with pytest.raises(ValueError):
         GuardConfig(**bad)

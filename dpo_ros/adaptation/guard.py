@@ -16,8 +16,11 @@ the policies learned since against it:
 - significantly better: the latest executed θ becomes the anchor, measured by
   the window;
 - after ``max_rollbacks`` rollbacks in a row without a promotion the guard
-  **holds** the anchor and stops deploying updates; it resumes learning when
-  the anchor's own batches show that conditions changed (as above).
+  **holds** the anchor and stops deploying updates for ``hold_batches``
+  batches, twice as long for each further hold without a promotion between
+  (its evidence grows, so the next attempt is judged more sharply),
+  or until the anchor's own batches show that conditions changed (as above);
+  then learning starts again from the anchor.
 
 Sized from the measured noise of a 10 × 200-step batch (the mean varies by
 ≈ 0.2 per batch): window 3, z = 2 gives ≈ 0.45 false rollbacks per 100
@@ -43,13 +46,15 @@ class GuardConfig:
     long_window: int = 10  # ... and the mean of up to this many since the anchor: slow drifts
     z: float = 2.0  # standard errors of the difference that make a change significant
     max_rollbacks: int = 2  # rollbacks in a row (no promotion between) before the guard holds the anchor
+    hold_batches: int = 10  # ... for this many batches (doubling per hold), then learning is tried again
     resume_z: float = 4.0  # a held anchor's own batches this far below its earlier ones: conditions changed
     model_check: bool = False  # also refuse a θ' for which the δ-MDP predicts less than for θ (needs dpo.predict)
 
     def __post_init__(self) -> None:
-        if not 1 <= self.window <= self.long_window or self.max_rollbacks < 1:
-            raise ValueError(f"need 1 <= guard.window <= guard.long_window and guard.max_rollbacks >= 1, got "
-                             f"{self.window}, {self.long_window}, {self.max_rollbacks}")
+        if not 1 <= self.window <= self.long_window or self.max_rollbacks < 1 or self.hold_batches < 1:
+            raise ValueError(f"need 1 <= guard.window <= guard.long_window, guard.max_rollbacks >= 1 and "
+                             f"guard.hold_batches >= 1, got {self.window}, {self.long_window}, {self.max_rollbacks}, "
+                             f"{self.hold_batches}")
         if not (self.z > 0 and self.resume_z > 0):
             raise ValueError(f"guard.z and guard.resume_z must be > 0, got {self.z}, {self.resume_z}")
 
@@ -99,6 +104,8 @@ class Guard:
         self.refresh = False  # the anchor was just redeployed: its next batch is the anchor's own
         self.rollbacks_in_a_row = 0
         self.holding = False
+        self.held = 0  # batches held so far
+        self.holds = 0  # holds since the last promotion
         self.rollbacks = 0
 
     def observe(self, theta: np.ndarray, returns: np.ndarray) -> Verdict:
@@ -124,7 +131,7 @@ class Guard:
         diff, se = difference(recent, self.anchor)
         if diff > cfg.z * se:
             self.anchor_theta, self.anchor = np.array(theta, float), recent
-            self.window, self.rollbacks_in_a_row = _Evidence(), 0
+            self.window, self.rollbacks_in_a_row, self.holds = _Evidence(), 0, 0
             return Verdict("learn", f"promoted: the last {cfg.window} batches average {recent.mean:.3f}, above "
                                     f"the old anchor by {diff:.3f} > {cfg.z:g} × SE {se:.3f}")
         return Verdict("learn", "")
@@ -146,14 +153,21 @@ class Guard:
                 return Verdict("learn", f"{'resumed' if was_holding else 'anchor re-measured'}: its last {size} "
                                         f"batches average {recent.mean:.3f}, below its earlier {before.mean:.3f} "
                                         f"by {-diff:.3f} > {cfg.resume_z:g} × SE {se:.3f} (conditions changed)")
-        return Verdict("hold", "", self.anchor_theta) if self.holding else Verdict("learn", "")
+        if not self.holding:
+            return Verdict("learn", "")
+        self.held += 1
+        if self.held >= cfg.hold_batches * 2 ** (self.holds - 1):  # each hold without a promotion lasts twice as long
+            self.holding, self.rollbacks_in_a_row = False, 0
+            return Verdict("learn", f"held the anchor for {self.held} batches (mean {self.anchor.mean:.3f} over "
+                                    f"{n} batches): learning again from it")
+        return Verdict("hold", "", self.anchor_theta)
 
     def _rollback(self, why: str) -> Verdict:
         self.rollbacks += 1
         self.rollbacks_in_a_row += 1
         self.window, self.refresh = _Evidence(), True
         if self.rollbacks_in_a_row >= self.config.max_rollbacks:
-            self.holding = True
+            self.holding, self.held, self.holds = True, 0, self.holds + 1
             why += f"; {self.rollbacks_in_a_row} rollbacks in a row: holding the anchor, updates paused"
         return Verdict("rollback", why, self.anchor_theta)
 
@@ -161,7 +175,9 @@ class Guard:
     def state_dict(self) -> dict:
         return {"anchor_theta": None if self.anchor_theta is None else self.anchor_theta.tolist(),
                 "anchor": asdict(self.anchor), "window": asdict(self.window), "refresh": self.refresh,
-                "rollbacks_in_a_row": self.rollbacks_in_a_row, "holding": self.holding, "rollbacks": self.rollbacks}
+                "rollbacks_in_a_row": self.rollbacks_in_a_row, "holding": self.holding, "held": self.held,
+                "holds": self.holds,
+                "rollbacks": self.rollbacks}
 
     def load_state_dict(self, state: dict) -> None:
         theta = state["anchor_theta"]
@@ -169,3 +185,4 @@ class Guard:
         self.anchor, self.window = _Evidence(**state["anchor"]), _Evidence(**state["window"])
         self.refresh, self.holding = state["refresh"], state["holding"]
         self.rollbacks_in_a_row, self.rollbacks = state["rollbacks_in_a_row"], state["rollbacks"]
+        self.held, self.holds = state["held"], state["holds"]
