@@ -211,6 +211,11 @@ class World:
         return self._goal.copy()
 
     @property
+    def position(self) -> np.ndarray:
+        """Robot centre (x, y) in the world frame (a copy): what trajectory figures draw."""
+        return self.data.qpos[:2].copy()
+
+    @property
     def goals_reached(self) -> int:
         return self._goals_reached
 

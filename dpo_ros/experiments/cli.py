@@ -1,4 +1,4 @@
-"""Command line: ``python -m dpo_ros.experiments run|sweep|plot|table|evaluate|factory`` (also ``dpo-experiment``)."""
+"""Command line: ``python -m dpo_ros.experiments run|sweep|plot|table|evaluate|factory|show`` (also ``dpo-experiment``)."""
 from __future__ import annotations
 
 import argparse
@@ -9,6 +9,7 @@ from .config import ConfigError, resolve_config
 from .plots import plot_learning_figure, plot_visitation
 from .references import TEST_EPISODES
 from .runner import run_experiment
+from .show import SHOWN_EPISODES, show_run
 
 
 def _run(args) -> int:
@@ -110,6 +111,12 @@ def _factory(args) -> int:
     return 0
 
 
+def _show(args) -> int:
+    for path in show_run(Path(args.run_dir), args.seed, args.iteration, args.episodes, args.video):
+        print(path)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dpo-experiment", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -161,6 +168,16 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--log-every", type=int, default=None, help="print every N iterations per seed")
     sweep.add_argument("--resume", action="store_true", help="keep the seeds each grid's run already finished")
     sweep.set_defaults(func=_sweep)
+    show = sub.add_parser("show", help="robot runs: trajectories.png (and robot.mp4) of the factory θ without and "
+                                       "with the fault and of a learnt θ with it")
+    show.add_argument("run_dir", help="an offline robot-adaptation run directory or a bringup run directory")
+    show.add_argument("--seed", type=int, default=None, help="default: the run's first seed")
+    show.add_argument("--iteration", type=int, default=None,
+                      help="show the θ after this many DPO updates (0: the factory θ; default: the last)")
+    show.add_argument("--episodes", type=int, default=SHOWN_EPISODES, help="episodes per policy")
+    show.add_argument("--video", action="store_true",
+                      help="also film the three policies side by side (robot.mp4, MuJoCo offscreen rendering)")
+    show.set_defaults(func=_show)
     return parser
 
 
