@@ -3,7 +3,9 @@
 Starts ``sim_bridge``, ``controller`` and ``learner`` with the parameters of
 the resolved task config, relays the learner's progress (one line per
 iteration), stops everything cleanly on completion or Ctrl-C, and leaves the
-run directory with summary.json, audit.json, figure.png and the node logs.
+run directory with summary.json, audit.json, figure.png, trajectories.png (the
+factory, faulty and final policies' paths: ``dpo_ros.experiments show``) and
+the node logs.
 Running it again on an unfinished run directory resumes that run.
 """
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 from .experiments.agents import DPO_VARIANTS
 from .experiments.config import ConfigError, resolve_config
 from .experiments.setups import robot_theta0
+from .experiments.show import show_run
 from .nodes.run_store import RunStore
 
 WORLD_KEYS = ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
@@ -113,7 +116,9 @@ def run(args) -> int:
     finally:
         stop(processes)
     if code == 0 and (out / "summary.json").exists():
-        return _report(out, time.monotonic() - started)
+        seconds = time.monotonic() - started
+        print(f"drew {show_run(out)[0]}", flush=True)
+        return _report(out, seconds)
     return code
 
 

@@ -45,6 +45,7 @@ def test_lockstep_run_is_bit_identical_to_the_offline_runner_and_audits_clean(tm
     assert summary["audit"]["commands_checked"] == 3 * 2 * 40 and summary["audit"]["mismatches"] == 0
     assert summary["summary"]["random_actions"] == 0 and "recovery" in summary["summary"]
     assert (out / "figure.png").stat().st_size > 0
+    assert f"drew {out / 'trajectories.png'}" in done.stdout and (out / "trajectories.png").stat().st_size > 0
     audit = subprocess.run([sys.executable, "-m", "dpo_ros.audit", str(out)], capture_output=True, text=True)
     assert audit.returncode == 0 and "0 mismatches, 0 actions drawn at random" in audit.stdout
 

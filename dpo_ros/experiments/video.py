@@ -60,7 +60,7 @@ def _overlay(frame: np.ndarray, lines: Sequence[str]) -> np.ndarray:
 
     image = Image.fromarray(frame)
     draw = ImageDraw.Draw(image)
-    font = ImageFont.truetype(font_manager.findfont("DejaVu Sans"), 14)  # matplotlib's, which has θ
+    font = ImageFont.truetype(font_manager.findfont("DejaVu Sans"), max(8, frame.shape[0] // 24))  # has θ
     text = "\n".join(lines)
     left, top, right, bottom = draw.multiline_textbbox((8, 6), text, font=font)
     draw.rectangle((left - 4, top - 3, right + 4, bottom + 3), fill=(255, 255, 255))
