@@ -32,6 +32,9 @@ def test_show_writes_the_figure_of_a_tiny_offline_run(tiny_run, capsys):
     figure = tiny_run / "trajectories.png"
     assert capsys.readouterr().out.strip() == str(figure)
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    elsewhere = tiny_run / "elsewhere.png"
+    assert main(["show", str(tiny_run), "--episodes", "1", "-o", str(elsewhere)]) == 0
+    assert elsewhere.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_show_reads_the_policies_of_the_run(tiny_run):

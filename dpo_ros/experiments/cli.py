@@ -112,7 +112,7 @@ def _factory(args) -> int:
 
 
 def _show(args) -> int:
-    for path in show_run(Path(args.run_dir), args.seed, args.iteration, args.episodes, args.video):
+    for path in show_run(Path(args.run_dir), args.seed, args.iteration, args.episodes, args.video, args.output):
         print(path)
     return 0
 
@@ -175,6 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--iteration", type=int, default=None,
                       help="show the θ after this many DPO updates (0: the factory θ; default: the last)")
     show.add_argument("--episodes", type=int, default=SHOWN_EPISODES, help="episodes per policy")
+    show.add_argument("--output", "-o", default=None, help="the figure's path (default: RUN_DIR/trajectories.png)")
     show.add_argument("--video", action="store_true",
                       help="also film the three policies side by side (robot.mp4, MuJoCo offscreen rendering)")
     show.set_defaults(func=_show)

@@ -11,18 +11,19 @@ SHOWN_EPISODES = 3
 
 
 def show_run(run_dir: Path, seed: Optional[int] = None, iteration: Optional[int] = None,
-             episodes: int = SHOWN_EPISODES, video: bool = False) -> list[Path]:
-    """Write RUN_DIR/trajectories.png and, with ``video``, the film (robot.mp4, or robot.gif without an encoder)."""
+             episodes: int = SHOWN_EPISODES, video: bool = False, output: Optional[Path] = None) -> list[Path]:
+    """Write the figure (``output``, default RUN_DIR/trajectories.png) and, with ``video``, the film
+    RUN_DIR/robot.mp4 (robot.gif without an encoder); returns the paths written."""
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     run_dir = Path(run_dir)
     shown = load_show_run(run_dir, seed, iteration)
     env, steps = shown.config["env"], shown.config["batch"]["steps"]
     traces = [record(policy, env, shown.seed, episodes, steps) for policy in shown.policies]
-    title = (f"{run_dir.name}: seed {shown.seed}, {steps}-step episodes of World({shown.seed}); "
-             f"θ after {shown.iteration} of {shown.iterations} iterations")
+    title = (f"{run_dir.name} ({shown.config['algo']}, {shown.config['batch']['mode']} batches): seed {shown.seed}, "
+             f"{steps}-step episodes of World({shown.seed}); θ after {shown.iteration} of {shown.iterations} iterations")
     written = [plot_trajectories(shown.policies, traces, env["goal_radius"], env["placement_extent"],
-                                 run_dir / "trajectories.png", title)]
+                                 Path(output) if output else run_dir / "trajectories.png", title)]
     if video:
         from .video import write_video
 

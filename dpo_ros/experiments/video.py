@@ -14,7 +14,9 @@ Pillow instead, and ``write_video`` returns that path.
 """
 from __future__ import annotations
 
+import functools
 import itertools
+import os
 from pathlib import Path
 from typing import Iterator, Sequence
 
@@ -35,7 +37,13 @@ class PolicyCamera:
     """One offscreen renderer for one policy's world, with the path it has driven."""
 
     def __init__(self, model: mujoco.MjModel, height: int = HEIGHT, width: int = WIDTH) -> None:
-        self.renderer = mujoco.Renderer(model, height, width)
+        try:
+            self.renderer = mujoco.Renderer(model, height, width)
+        except Exception as error:  # MuJoCo raises its own FatalError, or ImportError from the GL binding
+            raise RuntimeError(
+                f"MuJoCo could not open an offscreen OpenGL context (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): "
+                f"{error}. Headless EGL rendering needs Mesa's EGL libraries (Debian/Ubuntu: libegl1 "
+                "libegl-mesa0 libgl1-mesa-dri libgbm1 libopengl0).") from error
         self.trail: list[np.ndarray] = []
 
     def render(self, world) -> np.ndarray:
@@ -54,13 +62,20 @@ class PolicyCamera:
         self.renderer.close()
 
 
-def _overlay(frame: np.ndarray, lines: Sequence[str]) -> np.ndarray:
+@functools.lru_cache(maxsize=None)
+def _font(size: int):
     from matplotlib import font_manager
-    from PIL import Image, ImageDraw, ImageFont
+    from PIL import ImageFont
+
+    return ImageFont.truetype(font_manager.findfont("DejaVu Sans"), size)  # matplotlib's font, which has θ
+
+
+def _overlay(frame: np.ndarray, lines: Sequence[str]) -> np.ndarray:
+    from PIL import Image, ImageDraw
 
     image = Image.fromarray(frame)
     draw = ImageDraw.Draw(image)
-    font = ImageFont.truetype(font_manager.findfont("DejaVu Sans"), max(8, frame.shape[0] // 24))  # has θ
+    font = _font(max(8, frame.shape[0] // 24))
     text = "\n".join(lines)
     left, top, right, bottom = draw.multiline_textbbox((8, 6), text, font=font)
     draw.rectangle((left - 4, top - 3, right + 4, bottom + 3), fill=(255, 255, 255))
