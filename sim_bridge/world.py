@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import mujoco
 import numpy as np
@@ -219,11 +219,12 @@ class World:
     def goals_reached(self) -> int:
         return self._goals_reached
 
-    def reset(self, seed: int | None = None) -> np.ndarray:
+    def reset(self, seed: int | Sequence[int] | None = None) -> np.ndarray:
         """Robot at the origin with a random yaw, a fresh goal; returns the observation.
 
-        With a seed the world's generator restarts from it; without, it goes on
-        with its own sequence, so World(seed=s).reset() == reset(seed=s).
+        With a seed (anything ``np.random.default_rng`` takes) the world's
+        generator restarts from it; without, it goes on with its own sequence,
+        so World(seed=s).reset() == reset(seed=s).
         """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
