@@ -78,6 +78,14 @@ def test_the_first_replayed_episode_is_the_first_episode_the_learner_saw(tiny_ru
     assert np.array_equal(trace.rewards, batch.rewards[0])  # bit for bit
 
 
+def test_a_fault_schedule_in_the_run_config_does_not_delay_the_replayed_fault(tiny_run):
+    _, faulty, _ = load_show_run(tiny_run).policies
+    env = json.loads((tiny_run / "summary.json").read_text())["config"]["env"]
+    (scheduled,) = record(faulty, {**env, "fault_at_iteration": 3}, 0, 1, 60)
+    (plain,) = record(faulty, env, 0, 1, 60)
+    assert np.array_equal(scheduled.positions, plain.positions)
+
+
 def test_every_policy_meets_the_same_start_and_first_goal_in_every_episode(tiny_run):
     shown = load_show_run(tiny_run)
     traces = [record(p, shown.config["env"], 0, 3, STEPS) for p in shown.policies]

@@ -16,13 +16,13 @@ depends on where the robot is (``goal_min_distance``).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Iterator, Optional
 
 import numpy as np
 
-from sim_bridge.world import OBSERVATION_NAMES, World
+from sim_bridge.world import OBSERVATION_NAMES, World, WorldConfig
 
 from ..core import LinearPolicy
 
@@ -103,6 +103,16 @@ def load_show_run(run_dir: Path, seed: Optional[int] = None, iteration: Optional
     return ShowRun(config=config, seed=seed, iteration=iteration, iterations=last, policies=policies)
 
 
+def world_settings(env: dict, compass_offset_deg: float) -> dict:
+    """The run's world constants with the shown compass offset, in force from the first step.
+
+    Keys of the task's env section that are no world constant (a fault schedule, say) are left out:
+    a replay shows each policy under one fault throughout.
+    """
+    known = {f.name for f in fields(WorldConfig)}
+    return {**{k: v for k, v in env.items() if k in known}, "compass_offset_deg": compass_offset_deg}
+
+
 def episode_seed(seed: int, episode: int):
     return seed if episode == 0 else [seed, episode]
 
@@ -113,7 +123,7 @@ def replay_steps(policy: ShownPolicy, world_config: dict, seed: int, episodes: i
 
     Actions are the controller's: ``LinearPolicy.act`` on one observation.
     """
-    world = World({**world_config, "compass_offset_deg": policy.compass_offset_deg}, seed=seed)
+    world = World(world_settings(world_config, policy.compass_offset_deg), seed=seed)
     act = LinearPolicy(len(OBSERVATION_NAMES), -np.ones(2), np.ones(2)).act
     theta = policy.theta
     for episode in range(episodes):
