@@ -8,7 +8,7 @@ import pytest
 
 from dpo_ros.experiments.cli import main
 from dpo_ros.experiments.config import resolve_config
-from dpo_ros.experiments.replay import load_show_run, record, replay_steps
+from dpo_ros.experiments.replay import load_show_run, record, replay_steps, world_settings
 from dpo_ros.experiments.runner import run_experiment
 from dpo_ros.experiments.setups import TASKS
 from dpo_ros.experiments.trajectories import draw_trajectories
@@ -89,7 +89,7 @@ def test_a_fault_schedule_in_the_run_config_does_not_delay_the_replayed_fault(ti
 def test_every_policy_meets_the_same_start_and_first_goal_in_every_episode(tiny_run):
     shown = load_show_run(tiny_run)
     traces = [record(p, shown.config["env"], 0, 3, STEPS) for p in shown.policies]
-    first = World(shown.config["env"], seed=0)
+    first = World(world_settings(shown.config["env"], 0.0), seed=0)
     first.reset()
     for episode in range(3):
         starts = {(t[episode].positions[0].tobytes(), t[episode].goals[0].tobytes()) for t in traces}
