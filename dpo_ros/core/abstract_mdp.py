@@ -22,10 +22,16 @@ class TaskModel:
     states, whatever the action (thesis §6.3). ``terminal_fn(next_states)``
     says which fictitious next states end the episode; without it a fictitious
     sample inherits the terminal flag of the real sample it was made from.
+    ``next_state_breaks`` (one-dimensional states only): the values of s̃′ at
+    which ``reward_fn`` or ``terminal_fn`` may change, both depending on a
+    fictitious sample only through s̃′ and constant between consecutive breaks;
+    declaring them lets the delta model count without enumerating pairs
+    (``sorted_counts.py``).
     """
 
     reward_fn: Optional[RewardFn] = None
     terminal_fn: Optional[TerminalFn] = None
+    next_state_breaks: Optional[tuple] = None
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from . import sorted_counts
 from .abstract_mdp import AbstractMDP, CellIndex, TaskModel, fictitious_terminal
 from .batch import Batch
 from .grid import StateGrid
@@ -47,14 +48,19 @@ def estimate_a_matrix(batch: Batch) -> np.ndarray:
 
 
 def successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, next_state: FictitiousNext,
-                     chunk_pairs: int = DEFAULT_CHUNK_PAIRS, by_grid_cell: bool = False):
+                     chunk_pairs: int = DEFAULT_CHUNK_PAIRS, by_grid_cell: bool = False,
+                     enumerate_pairs: bool = False):
     """Counts of fictitious successors per abstract action, plus summed fictitious rewards.
 
     Returns (index, rows, cols, counts, reward_sum, n_fictitious); reward_sum is
     None when the task has no reward function. ``cols`` are successor columns
     of the δ-MDP, or with ``by_grid_cell`` flat grid ids (``grid.n_cells`` for
     terminal), which keep apart the unvisited cells the δ-MDP lumps together.
+    One-dimensional states under the delta model are counted from sorted states
+    (``sorted_counts.py``) unless ``enumerate_pairs`` asks for the Σ k² pairs.
     """
+    if next_state is delta_next and not enumerate_pairs and sorted_counts.applies(batch, task):
+        return sorted_counts.sorted_successor_counts(batch, grid, task, by_grid_cell)
     index = CellIndex(batch, grid)
     n = len(batch)
     rows, cols, counts = [], [], []
@@ -80,9 +86,10 @@ def successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, next_state:
 
 
 def build_point_mdp(batch: Batch, grid: StateGrid, task: TaskModel, next_state: FictitiousNext = delta_next,
-                    chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> AbstractMDP:
+                    chunk_pairs: int = DEFAULT_CHUNK_PAIRS, enumerate_pairs: bool = False) -> AbstractMDP:
     """Empirical δ-MDP of eq. 4.12 over real and fictitious samples."""
-    index, rows, cols, counts, reward_sum, n_fict = successor_counts(batch, grid, task, next_state, chunk_pairs)
+    index, rows, cols, counts, reward_sum, n_fict = successor_counts(batch, grid, task, next_state, chunk_pairs,
+                                                                     enumerate_pairs=enumerate_pairs)
     per_action = index.samples_per_cell[index.sample_cell]
     prob = counts / per_action[rows]
     reward = cell_or_sample_reward(index, reward_sum, per_action)

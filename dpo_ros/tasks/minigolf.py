@@ -70,5 +70,7 @@ class Minigolf(EpisodicTask):
         return nxt, self.reward(nxt), self.terminal(nxt), executed
 
     def task_model(self) -> TaskModel:
-        """The reward is a known function of the next state, so DPO can score fictitious samples."""
-        return TaskModel(reward_fn=lambda s, a, s2: self.reward(s2), terminal_fn=self.terminal)
+        """The reward is a known function of the next state, so DPO can score fictitious samples; it and
+        the terminal flag change only at the hole's far edge and at the hole."""
+        return TaskModel(reward_fn=lambda s, a, s2: self.reward(s2), terminal_fn=self.terminal,
+                         next_state_breaks=(-self.config.hole_depth, 0.0))

@@ -1,0 +1,110 @@
+"""Delta-model successor counts for one-dimensional states without enumerating pairs.
+
+With one state dimension and the delta model (eq. 4.12) the fictitious
+successors of action j are s̃′ = s_i + Δ_j over the states s_i of j's cell.
+Floating-point addition, the grid's scaling, floor and clip are all monotone,
+so over the cell's states in sorted order the successor's grid coordinate never
+decreases: the states landing in each successor cell form one run, found by a
+binary search per bin edge — O(k log k) per cell instead of k² pairs. Rewards
+and terminal flags come from the task at one representative per run; that is
+exact when the task declares the values of s̃′ where they may change
+(``TaskModel.next_state_breaks``), each break getting a run of its own for
+states landing exactly on it. Counts are identical to the enumeration; reward
+sums are count × reward per run, identical to the enumeration's sequential sum
+whenever the rewards are whole numbers (Minigolf's are) and equal to rounding
+otherwise.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .abstract_mdp import CellIndex, TaskModel
+from .batch import Batch
+from .grid import StateGrid
+from .pairs import merge_counts, ranges
+
+
+def applies(batch: Batch, task: TaskModel) -> bool:
+    """One state dimension, and a reward/terminal function (if any) whose breaks are declared."""
+    plain = task.reward_fn is None and task.terminal_fn is None
+    return batch.states.shape[1] == 1 and (plain or task.next_state_breaks is not None)
+
+
+def first_true(lo: np.ndarray, hi: np.ndarray, predicate: Callable[[np.ndarray, np.ndarray], np.ndarray]):
+    """Per query q, the smallest p in [lo[q], hi[q]) with predicate(p, q) true (hi[q] if none), for a
+    predicate that is monotone (false then true) in p: all queries bisected together, log₂ k rounds."""
+    lo, hi = lo.copy(), hi.copy()
+    active = np.flatnonzero(lo < hi)
+    while len(active):
+        mid = (lo[active] + hi[active]) // 2
+        true = predicate(mid, active)
+        hi[active] = np.where(true, mid, hi[active])
+        lo[active] = np.where(true, lo[active], mid + 1)
+        active = active[lo[active] < hi[active]]
+    return lo
+
+
+def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_grid_cell: bool = False):
+    """``successor_counts`` of the delta model (same return value) from the sorted states of each cell."""
+    if not applies(batch, task):
+        raise ValueError("sorted counting needs one state dimension and, with a reward or terminal function, "
+                         "TaskModel.next_state_breaks")
+    index = CellIndex(batch, grid)
+    n = len(batch)
+    cell = index.sample_cell
+    order = np.lexsort((batch.states[:, 0], cell))
+    states = batch.states[order, 0]
+    delta = (batch.next_states - batch.states)[:, 0]  # as delta_next computes it
+    size = index.samples_per_cell.astype(np.int64)
+    lo = (np.cumsum(size) - size)[cell]  # each action's cell as positions [lo, hi) of `states`
+    hi = lo + size[cell]
+
+    def successor(p, q):
+        return states[p] + delta[q]
+
+    def coord(p, q):
+        return grid.coords(successor(p, q)[:, None])[:, 0]
+
+    # Run boundaries of each action: a bin edge wherever the coordinate steps up, and both sides of each break.
+    actions = np.arange(n)
+    first_coord, last_coord = coord(lo, actions), coord(hi - 1, actions)
+    steps = last_coord - first_coord
+    q_edge = np.repeat(actions, steps)
+    edge = np.repeat(first_coord, steps) + ranges(steps) + 1
+    cuts = [lo, hi, first_true(lo[q_edge], hi[q_edge], lambda p, k: coord(p, q_edge[k]) >= edge[k])]
+    owners = [actions, actions, q_edge]
+    for t in task.next_state_breaks or ():
+        for strictly in (False, True):
+            past = (lambda p, q: successor(p, q) > t) if strictly else (lambda p, q: successor(p, q) >= t)
+            cuts.append(first_true(lo, hi, past))
+            owners.append(actions)
+    keys = np.unique(np.concatenate(owners) * (n + 1) + np.concatenate(cuts))
+    q, start = keys // (n + 1), keys % (n + 1)
+    run = np.flatnonzero(q[1:] == q[:-1])  # consecutive boundaries of one action
+    q, start, length = q[run], start[run], start[run + 1] - start[run]
+    q, start, length = q[length > 0], start[length > 0], length[length > 0]
+    ends = (start, start + length - 1)
+    terminal = _constant_on_runs(task.terminal_fn, lambda fn, p: fn(successor(p, q)[:, None]), ends, "terminal_fn")
+    terminal = batch.terminal[q] if terminal is None else terminal.astype(bool)
+    first = successor(start, q)[:, None]
+    succ = index.outcome_ids(first, terminal) if by_grid_cell else index.columns(first, terminal)
+    n_cols = grid.n_cells + 1 if by_grid_cell else index.n_cells + 2
+    rows, cols, counts = merge_counts(q, succ, length.astype(np.float64), n_cols)
+    reward = _constant_on_runs(task.reward_fn,
+                               lambda fn, p: fn(states[p][:, None], batch.actions[q], successor(p, q)[:, None]),
+                               ends, "reward_fn")
+    reward_sum = None if reward is None else np.bincount(q, weights=reward * length, minlength=n)
+    return index, rows, cols, counts, reward_sum, int(size[cell].sum())
+
+
+def _constant_on_runs(fn, evaluate, ends, name: str):
+    """The task function at each run's first position, checked against its last: a run across a change
+    of value means the declared breaks are wrong, and the counts or rewards would silently be too."""
+    if fn is None:
+        return None
+    at_first, at_last = (np.asarray(evaluate(fn, p)).reshape(-1) for p in ends)
+    if not np.array_equal(at_first, at_last):
+        raise ValueError(f"TaskModel.{name} changes value between two declared next_state_breaks")
+    return at_first
