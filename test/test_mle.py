@@ -1,4 +1,6 @@
 """Constrained maximum likelihood δ-MDP (eqs. 4.29–4.31, A.1) and the linear fictitious samples it uses."""
+import warnings
+
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -7,7 +9,7 @@ from scipy.optimize import minimize
 import dpo_ros.core.mle_model as mle
 from dpo_ros.core import Batch, StateGrid, TaskModel, TransitionModelConfig, build_abstract_mdp
 from dpo_ros.core.mle_model import build_mle_mdp, solve_mle
-from dpo_ros.core.point_models import build_point_mdp, estimate_a_matrix, linear_next
+from dpo_ros.core.point_models import build_point_mdp, estimate_a_matrix, linear_next, successor_counts
 
 TOL = 1e-5  # how far a bound may be broken on these small cells (mle.ACCEPT_VIOLATION allows 1e-4)
 ARGMAX_TOL = 1e-4  # the optimum's location: at Clarabel's 1e-7 gap the flat likelihood leaves ~1e-5
@@ -105,11 +107,85 @@ def test_neighbour_constraints_hold_for_every_pair_of_a_cell():
     assert report.failed_cells == 0 and report.max_violation <= TOL
 
 
-def test_solver_failure_falls_back_to_the_empirical_estimate_and_is_counted(monkeypatch):
-    def fail(self, *args, **kwargs):
-        raise cp.error.SolverError("forced")
+def test_two_dimensional_actions_constrain_every_pair_not_only_neighbours():
+    # Actions 0 and 2 are 0.02 apart, each 1 away from action 1, which lies between them in lexicographic
+    # (first-coordinate) order: bounds on those consecutive pairs, (0, 1) and (1, 2), alone would leave
+    # rows 0 and 2 up to ~2 apart, where the bound between them is 0.02.
+    actions = np.array([[0.0, 0.0], [0.01, 1.0], [0.02, 0.0]])
+    counts = np.array([[9.0, 1.0], [5.0, 5.0], [1.0, 9.0]])
+    prob, report = tiny([1.0], counts=counts, actions=actions, bins=(2,))
+    for a in range(3):
+        for b in range(a + 1, 3):
+            gap = np.linalg.norm(actions[a] - actions[b])
+            assert np.all(np.abs(prob[a] - prob[b]) <= 1.0 * gap + TOL), (a, b)
+    assert report.failed_cells == 0
 
-    monkeypatch.setattr(cp.Problem, "solve", fail)
+
+def _cvxpy_and_direct(batch, grid, lipschitz):
+    """The observed (row, outcome, count) entries, and the MLE by the cvxpy reference and by the direct
+    cone form."""
+    index, rows, outcomes, counts, _, _ = successor_counts(batch, grid, TaskModel(), linear_next(A_TRUE),
+                                                           by_grid_cell=True)
+    return (rows, outcomes, counts), [solve_mle(index.sample_cell, batch.actions, rows, outcomes, counts, grid.bins,
+                                                lipschitz, solver=s) for s in ("cvxpy", "clarabel")]
+
+
+@pytest.mark.parametrize("attempt", range(len(mle.ATTEMPTS)))
+def test_direct_cone_form_gives_the_rows_cvxpy_gives(monkeypatch, attempt):
+    # The cone form built in numpy is the program cvxpy compiles for Clarabel, under each attempt's
+    # settings: equal rows within the solver's tolerance, equal counts. With the ridge (the last attempt)
+    # the marginals are pinned only by a 1e-6 weight, so where the residual mass goes may differ by more
+    # than the gap tolerance; the likelihood, the observed entries and the bounds may not.
+    monkeypatch.setattr(mle, "ATTEMPTS", (mle.ATTEMPTS[attempt],) + mle.ATTEMPTS)
+    batch, grid = linear_batch(noise=0.1), StateGrid([5, 5], [-1, -1], [1, 1])
+    (rows, outcomes, counts), (reference, direct) = _cvxpy_and_direct(batch, grid, [0.0, 10.0])
+    assert reference.report.solver_cells > 0
+    dense = []
+    for sol in (reference, direct):
+        dense.append(np.zeros((len(batch), grid.n_cells)))
+        dense[-1][sol.rows, sol.outcomes] = sol.prob
+    observed = dense[0][rows, outcomes], dense[1][rows, outcomes]
+    np.testing.assert_allclose(observed[1], observed[0], atol=1e-4 if mle.ATTEMPTS[0][1] else 1e-6)
+    likelihood = [counts @ np.log(p) for p in observed]
+    assert likelihood[1] == pytest.approx(likelihood[0], rel=1e-7)
+    if not mle.ATTEMPTS[0][1]:
+        np.testing.assert_allclose(dense[1], dense[0], atol=1e-6)
+    assert direct.report.max_violation <= TOL
+    for key in ("solver_cells", "failed_cells", "inaccurate_cells", "problems"):
+        assert getattr(direct.report, key) == getattr(reference.report, key), key
+
+
+def test_an_almost_solved_answer_within_the_bounds_is_kept_and_counted(monkeypatch):
+    solved, exact = tiny([1.0])
+    solve = mle.solve_cone
+    monkeypatch.setattr(mle, "solve_cone", lambda *args: (solve(*args)[0], mle.INACCURATE))
+    prob, report = tiny([1.0])
+    np.testing.assert_array_equal(prob, solved)
+    assert report.inaccurate_cells == 1 and report.failed_cells == 0 and report.problems == exact.problems == 1
+    assert exact.inaccurate_cells == 0
+
+
+def test_no_library_warning_reaches_the_caller(monkeypatch):
+    # cvxpy warns "Solution may be inaccurate" on Clarabel's AlmostSolved (and of log's domain when it
+    # evaluates the objective there): the reference path turns the status into the count and keeps the
+    # warning from the terminal; the direct path calls no library that warns.
+    solve = cp.Problem.solve
+
+    def solve_and_warn(self, *args, **kwargs):
+        result = solve(self, *args, **kwargs)
+        warnings.warn("Solution may be inaccurate.", UserWarning)
+        return result
+
+    monkeypatch.setattr(cp.Problem, "solve", solve_and_warn)
+    batch, grid = linear_batch(noise=0.1), StateGrid([5, 5], [-1, -1], [1, 1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for sol in _cvxpy_and_direct(batch, grid, [0.0, 10.0])[1]:
+            assert sol.report.failed_cells == 0 and sol.report.solver_cells > 0
+
+
+def test_solver_failure_falls_back_to_the_empirical_estimate_and_is_counted(monkeypatch):
+    monkeypatch.setattr(mle, "solve_cone", lambda problem, options, ridge: (None, "NumericalError"))
     prob, report = tiny([1.0])
     assert prob == pytest.approx(COUNTS / 10.0, abs=1e-15)
     assert report.failed_cells == 1 and report.problems == len(mle.ATTEMPTS)  # every retry, then the fallback

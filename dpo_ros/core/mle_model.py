@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import multiprocessing
 import time
+import warnings
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from functools import lru_cache
@@ -68,6 +69,7 @@ import scipy.sparse as sp
 from .abstract_mdp import AbstractMDP, TaskModel
 from .batch import Batch
 from .grid import StateGrid
+from .mle_cone import INACCURATE, SOLVED, solve_cone
 from .pairs import merge_counts, ranges
 from .point_models import FictitiousNext, cell_or_sample_reward, successor_counts
 
@@ -86,15 +88,17 @@ _TOL = {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7}
 ATTEMPTS = (({**_TOL, "iterative_refinement_enable": False}, 0.0), (_TOL, 0.0), (_TOL, 1e-6))
 EMPIRICAL_SLACK = 1e-12  # rounding of equal marginals summed in different orders
 RESIDUAL_FUZZ = 1e-9  # interior-point residue below the solver's accuracy: treated as zero
-DEFAULT_GROUP_VARIABLES = 5_000  # variables per cvxpy problem (docs/stochastic.md: group sizes measured)
+DEFAULT_GROUP_VARIABLES = 5_000  # variables per problem (docs/stochastic.md: group sizes measured)
+SOLVERS = ("clarabel", "cvxpy")
 
 
 @dataclass(frozen=True)
 class MLEReport:
     cells: int
     solver_cells: int  # cells whose empirical estimate violated a constraint
-    failed_cells: int  # solver failure or inaccurate answer: empirical estimate (eq. 4.12) kept
-    problems: int  # cvxpy problems solved, retries included
+    failed_cells: int  # solver failure or rows off the bounds: empirical estimate (eq. 4.12) kept
+    inaccurate_cells: int  # accepted from Clarabel's "almost solved" answer (see INACCURATE below)
+    problems: int  # solver problems, retries included
     variables: int
     max_violation: float  # over the accepted solutions
     seconds: dict
@@ -274,9 +278,9 @@ def _coords(outcomes: np.ndarray, bins: tuple) -> np.ndarray:
     return np.stack(np.unravel_index(outcomes, bins), axis=1)
 
 
-def _group_problem(program: _Program, matrices, cells: np.ndarray, attempt: int) -> tuple:
-    """The data of one cvxpy/Clarabel problem over whole cells, picklable for a worker process:
-    (variable ids, number of y variables, their frequencies, [(matrix, rhs, is equality)], attempt)."""
+def _group_problem(program: _Program, matrices, cells: np.ndarray, attempt: int, solver: str) -> tuple:
+    """The data of one solver problem over whole cells, picklable for a worker process: (variable ids,
+    number of y variables, their frequencies, [(matrix, rhs, is equality)], attempt, solver)."""
     a_eq, b_eq, eq_cell, a_le, b_le, le_cell, var_cell = matrices
     var = np.flatnonzero(np.isin(var_cell, cells))
     n_y = int(np.searchsorted(var, program.n_y))  # the y variables come first
@@ -286,26 +290,37 @@ def _group_problem(program: _Program, matrices, cells: np.ndarray, attempt: int)
         rows = np.flatnonzero(np.isin(row_cell, cells))
         if len(rows):
             blocks.append((mat[rows][:, var], rhs[rows], equality))
-    return var, n_y, freq, blocks, attempt
+    return var, n_y, freq, blocks, attempt, solver
 
 
-def _solve_problem(problem: tuple) -> Optional[np.ndarray]:
-    """The variables' values, or None if the solver failed."""
-    var, n_y, freq, blocks, attempt = problem
+def _solve_problem(problem: tuple) -> tuple[Optional[np.ndarray], str]:
+    """(the variables' values or None if the solver failed, status: SOLVED, INACCURATE or the failure)."""
+    *data, attempt, solver = problem
+    options, ridge = ATTEMPTS[attempt]
+    return (solve_cone if solver == "clarabel" else _solve_cvxpy)((*data, attempt), options, ridge)
+
+
+def _solve_cvxpy(problem: tuple, options: dict, ridge: float) -> tuple[Optional[np.ndarray], str]:
+    """The same problem compiled by cvxpy: the previous implementation, kept as the reference the direct
+    cone form is tested and benchmarked against."""
+    var, n_y, freq, blocks, _ = problem
     x = cp.Variable(len(var))
     constraints = [mat @ x == rhs if equality else mat @ x <= rhs for mat, rhs, equality in blocks]
-    options, ridge = ATTEMPTS[attempt]
     objective = -freq @ cp.log(x[:n_y])
     if ridge:
         objective = objective + ridge * cp.sum_squares(x[n_y:])
     problem = cp.Problem(cp.Minimize(objective), constraints)
-    try:
-        problem.solve(solver=cp.CLARABEL, **options)
-    except cp.error.SolverError:
-        return None
+    with warnings.catch_warnings():
+        # cvxpy warns "Solution may be inaccurate" for OPTIMAL_INACCURATE, and evaluating the objective at
+        # an iterate with a slightly negative y warns of log's domain: the status below carries both.
+        warnings.simplefilter("ignore")
+        try:
+            problem.solve(solver=cp.CLARABEL, **options)
+        except cp.error.SolverError:
+            return None, "solver error"
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
-        return None
-    return x.value
+        return None, str(problem.status)
+    return x.value, SOLVED if problem.status == cp.OPTIMAL else INACCURATE
 
 
 @lru_cache(maxsize=None)
@@ -315,7 +330,7 @@ def _solver_pool(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
 
 
-def _solve_problems(problems: list[tuple], workers: int) -> list[Optional[np.ndarray]]:
+def _solve_problems(problems: list[tuple], workers: int) -> list[tuple[Optional[np.ndarray], str]]:
     """Every problem solved, in order; with workers > 1 in parallel, largest first (the few biggest
     cells dominate the solve). Each problem is solved the same way in any process: same results."""
     if workers <= 1 or len(problems) <= 1:
@@ -376,14 +391,18 @@ def _merged(rows, outcomes, prob, n_outcomes: int):
 
 def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, outcomes: np.ndarray,
               counts: np.ndarray, bins: Sequence[int], lipschitz: Optional[Sequence[Optional[float]]],
-              group_variables: int = DEFAULT_GROUP_VARIABLES, workers: int = 1) -> MLESolution:
+              group_variables: int = DEFAULT_GROUP_VARIABLES, workers: int = 1,
+              solver: str = "clarabel") -> MLESolution:
     """Constrained MLE of every cell's rows; ``workers`` processes solve the cells' problems.
 
     ``rows``, ``outcomes``, ``counts``: the observed (abstract action, flat grid
     id of the successor, count) entries; ``bins``: the grid shape;
     ``lipschitz[d]``: L_d (None: dimension d unconstrained; ``lipschitz=None``:
-    every dimension unconstrained, i.e. the empirical estimate).
+    every dimension unconstrained, i.e. the empirical estimate); ``solver``:
+    "clarabel" (the cone form built here) or "cvxpy" (the same problems compiled by cvxpy, the reference).
     """
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
     start = time.perf_counter()
     sample_cell = np.asarray(sample_cell, np.int64)
     actions = np.asarray(actions, float).reshape(len(sample_cell), -1)
@@ -405,6 +424,7 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
     setup = time.perf_counter()
     x = np.zeros(program.n_vars)
     solved = np.zeros(cells.n_cells, bool)
+    inaccurate_answer = np.zeros(cells.n_cells, bool)  # its accepted x came from an "almost solved" problem
     attempts = np.zeros(cells.n_cells, np.int64)  # problems of its own a cell has had
     problems = 0
     sizes = np.bincount(matrices[-1], minlength=cells.n_cells)[needs_solver]
@@ -413,19 +433,22 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
         retry, round_problems = [], []
         for group in pending:
             attempts[group] += len(group) == 1
-            round_problems.append(_group_problem(program, matrices, group, max(attempts[group[0]] - 1, 0)))
+            round_problems.append(_group_problem(program, matrices, group, max(attempts[group[0]] - 1, 0),
+                                                 solver))
         problems += len(round_problems)
-        for group, problem, values in zip(pending, round_problems, _solve_problems(round_problems, workers)):
+        for group, problem, (values, status) in zip(pending, round_problems,
+                                                    _solve_problems(round_problems, workers)):
             if values is None:
                 retry += [np.array([c]) for c in group if attempts[c] < len(ATTEMPTS)]
                 continue
             x[problem[0]] = values
             solved[group] = True
-        # Judge every solved cell on its final rows; an inaccurate one gets a (further) problem of its own.
+            inaccurate_answer[group] = status == INACCURATE
+        # Judge every solved cell on its final rows; one off its bounds gets a (further) problem of its own.
         rows_, outcomes_, prob_ = _recover(program, x, solved[sample_cell])
-        inaccurate = solved & (cells.violation_per_cell(rows_, _coords(outcomes_, bins), prob_) > ACCEPT_VIOLATION)
-        solved &= ~inaccurate
-        retry += [np.array([c]) for c in np.flatnonzero(inaccurate & (attempts < len(ATTEMPTS)))]
+        off_bounds = solved & (cells.violation_per_cell(rows_, _coords(outcomes_, bins), prob_) > ACCEPT_VIOLATION)
+        solved &= ~off_bounds
+        retry += [np.array([c]) for c in np.flatnonzero(off_bounds & (attempts < len(ATTEMPTS)))]
         pending = retry
     failed = np.zeros(cells.n_cells, bool)
     failed[needs_solver] = ~solved[needs_solver]
@@ -439,6 +462,7 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
                                            np.concatenate([cells.freq[keep], z_prob]), n_outcomes)
     violation = cells.violation_per_cell(out_rows, _coords(out_outcomes, bins), prob)
     report = MLEReport(cells=cells.n_cells, solver_cells=len(needs_solver), failed_cells=int(failed.sum()),
+                       inaccurate_cells=int((solved & inaccurate_answer).sum()),
                        problems=problems, variables=program.n_vars,
                        max_violation=float(violation[solved].max(initial=0.0)),
                        seconds={"setup": setup - start, "solve": solve_end - setup,

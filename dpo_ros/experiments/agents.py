@@ -46,7 +46,15 @@ class DPOAgent:
     @property
     def model_failed_cells(self) -> int:
         """Cells of the last update whose estimator fell back (the MLE's solver failures)."""
-        return int(sum(d.get("failed_cells", 0) for d in self.last_report.model.values()))
+        return self._model_total("failed_cells")
+
+    @property
+    def model_inaccurate_cells(self) -> int:
+        """Cells of the last update whose rows came from an inaccurate ("almost solved") MLE solve."""
+        return self._model_total("inaccurate_cells")
+
+    def _model_total(self, key: str) -> int:
+        return int(sum(d.get(key, 0) for d in self.last_report.model.values()))
 
 
 class ReinforceAgent:

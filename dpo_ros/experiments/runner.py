@@ -27,7 +27,7 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
     agent = make_agent(config, setup)
     env_rng, algo_rng = seed_streams(seed)
     curves = {"return": [], "failures": [], "update_seconds": [], "sample_seconds": [], "random_actions": [],
-              "model_failed_cells": []}
+              "model_failed_cells": [], "model_inaccurate_cells": []}
     thetas = [agent.theta.tolist()]
     visits = {}
     dims = config.get("report", {}).get("visitation_dims")
@@ -43,6 +43,7 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
         curves["update_seconds"].append(learned - sampled)
         curves["random_actions"].append(int(agent.random_actions(ro)))
         curves["model_failed_cells"].append(getattr(agent, "model_failed_cells", 0))
+        curves["model_inaccurate_cells"].append(getattr(agent, "model_inaccurate_cells", 0))
         thetas.append(agent.theta.tolist())
         if dims and hasattr(agent, "visitation") and iteration in (0, config["iterations"] - 1):
             visits["first" if iteration == 0 else "last"] = agent.visitation(ro, dims).tolist()
@@ -69,6 +70,10 @@ def summarise(config: dict, results: list[dict]) -> dict:
             "random_actions": int(sum(sum(r["curves"]["random_actions"]) for r in results)),
             # cells where the transition model fell back to its empirical estimate (mle solver failures)
             "model_failed_cells": int(sum(sum(r["curves"]["model_failed_cells"]) for r in results)),
+            # cells whose rows came from an "almost solved" MLE answer within the bounds (mle_model.py);
+            # seed files written before the count existed, and ROS runs (delta model), have no such curve
+            "model_inaccurate_cells": int(sum(sum(r["curves"].get("model_inaccurate_cells", []))
+                                              for r in results)),
         },
         "theta_final": [r["thetas"][-1] for r in results],
         "timing": {
