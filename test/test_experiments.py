@@ -161,3 +161,14 @@ def test_evaluate_scores_each_final_theta_on_the_reference_test_episodes(tmp_pat
     assert f"per seed {got[0]:.4f}, {got[1]:.4f}" in capsys.readouterr().out
     with pytest.raises(ValueError, match="double-integrator"):
         final_policy_returns({"config": resolve_config("minigolf", "dpo"), "theta_final": []})
+
+
+def test_summary_counts_the_model_cells_of_every_update(tmp_path, monkeypatch):
+    from dpo_ros.experiments import agents
+
+    monkeypatch.setattr(agents.DPOAgent, "model_inaccurate_cells", property(lambda self: 2))
+    monkeypatch.setattr(agents.DPOAgent, "model_failed_cells", property(lambda self: 1))
+    config = resolve_config("minigolf", "dpo", ["batch.episodes=10"])
+    config["iterations"] = 3
+    summary = run_experiment(config, [0, 1], tmp_path, workers=1)["summary"]
+    assert summary["model_inaccurate_cells"] == 2 * 3 * 2 and summary["model_failed_cells"] == 1 * 3 * 2

@@ -29,3 +29,17 @@ def test_parallel_solver_comparison_only_for_the_mle_model(monkeypatch):
     assert update_timing._parallel_solver_config(resolve_config("minigolf", "dpo")) is None
     monkeypatch.setattr(update_timing.os, "sched_getaffinity", lambda pid: {0})
     assert update_timing._parallel_solver_config(resolve_config("double-integrator", "dpo")) is None
+
+
+def test_update_bench_compares_the_model_phase_with_its_previous_implementation(monkeypatch):
+    from dpo_ros.bench import update_timing
+
+    golf = run("minigolf", repeats=1, warmup_updates=1, overrides=["batch.episodes=30"])
+    for r in golf.values():
+        assert r["model_baseline"]["now"] == "sorted" and r["model_baseline"]["before"] == "pairs"
+        assert r["model_baseline"]["agreement"] == "counts identical, reward sums bit-identical"
+    monkeypatch.setattr(update_timing.os, "sched_getaffinity", lambda pid: {0})  # no parallel-solver run
+    mle = run("double-integrator", repeats=1, warmup_updates=0, overrides=["batch.episodes=20", "grid.bins=[3,3]"])
+    baseline = mle["iteration 0"]["model_baseline"]
+    assert (baseline["now"], baseline["before"]) == ("clarabel", "cvxpy")
+    assert set(baseline["seconds"]) == {"clarabel", "cvxpy"} and baseline["max_row_difference"] <= 1e-6

@@ -1,4 +1,5 @@
-"""Median DPO.update time per phase on recorded batches, against a same-size numpy yardstick."""
+"""Median DPO.update time per phase on recorded batches, against a same-size numpy yardstick and, for the
+model phase, the previous implementation (model_baselines.py)."""
 from __future__ import annotations
 
 import os
@@ -11,6 +12,7 @@ from ..experiments.agents import DPOAgent
 from ..experiments.config import resolve_config
 from ..experiments.runner import seed_streams
 from ..experiments.setups import make_dpo, task_setup
+from . import model_baselines
 
 
 def recorded_batches(task: str, warmup_updates: int, seed: int = 0, overrides: tuple = ()):
@@ -66,6 +68,14 @@ def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple 
               f"median ms: {phases} | numpy argsort of the same size {r['argsort_same_size_ms']:.2f} ms "
               f"(update / argsort = {r['ratio_to_argsort']:.1f}) | process peak RSS so far {_peak_rss_gb():.2f} GB",
               flush=True)
+        baseline = model_baselines.compare(config, setup, batch, repeats)
+        if baseline is not None:
+            r["model_baseline"] = baseline
+            (now_wall, now_cpu), (before_wall, before_cpu) = (baseline["seconds"][baseline[k]] for k in ("now", "before"))
+            print(f"{task} {name}, {baseline['what']}: {baseline['now']} {now_wall * 1000:.2f} ms wall "
+                  f"({now_cpu * 1000:.2f} CPU) vs the previous {baseline['before']} {before_wall * 1000:.2f} ms "
+                  f"({before_cpu * 1000:.2f} CPU), ×{before_cpu / now_cpu:.2f} CPU, same run | {baseline['agreement']}",
+                  flush=True)
         if parallel is not None:
             time_update(parallel, setup, batch, theta, 1)  # untimed: starts the solver's worker processes
             p = time_update(parallel, setup, batch, theta, repeats)
