@@ -82,9 +82,8 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
             owners.append(actions)
     keys = np.unique(np.concatenate(owners) * (n + 1) + np.concatenate(cuts))
     q, start = keys // (n + 1), keys % (n + 1)
-    run = np.flatnonzero(q[1:] == q[:-1])  # consecutive boundaries of one action
+    run = np.flatnonzero(q[1:] == q[:-1])  # consecutive (distinct, so non-empty) boundaries of one action
     q, start, length = q[run], start[run], start[run + 1] - start[run]
-    q, start, length = q[length > 0], start[length > 0], length[length > 0]
     ends = (start, start + length - 1)
     terminal = _constant_on_runs(task.terminal_fn, lambda fn, p: fn(successor(p, q)[:, None]), ends, "terminal_fn")
     terminal = batch.terminal[q] if terminal is None else terminal.astype(bool)
