@@ -44,11 +44,19 @@ Formulation decisions:
 - The problem separates by cell. Cells whose empirical estimate already meets
   every constraint are optimal as they are (it is the unconstrained optimum)
   and skip the solver; the rest are solved in groups of whole cells, one
-  block-diagonal cvxpy problem per group (fewer compilations), in ``workers``
-  processes when asked (largest problems first; the results do not depend on
-  where a problem was solved). A group the
+  block-diagonal problem per group, in Clarabel's cone form built by
+  ``mle_cone.py`` (``solver="cvxpy"`` has cvxpy compile the same problem: the
+  previous implementation, the reference of the tests and the bench), in
+  ``workers`` processes when asked (largest problems first; the results do not
+  depend on where a problem was solved). A group the
   solver fails on is re-solved cell by cell; a cell that still fails falls back
   to its empirical estimate (eq. 4.12) and is counted in ``MLEReport``.
+- Clarabel's "almost solved" answers are judged like the others, on their rows:
+  kept within ACCEPT_VIOLATION and counted (``inaccurate_cells``), retried and
+  eventually the fallback otherwise. Retrying them at tighter settings mostly
+  ends "almost solved" again at 1.5–2× the time, and their rows lie as close to
+  the tightest answer as solved answers at different settings do, while the
+  fallback is far (docs/stochastic.md).
 - Terminal successors have no bin in any dimension, so the per-dimension
   bound does not cover them: a batch with terminal transitions is refused.
 """
