@@ -58,8 +58,16 @@ class DPOAgent:
     @property
     def model_failed_cells(self) -> int:
         """Cells of the last update whose estimator fell back (the MLE's solver failures)."""
-        report = self.last_report
-        return 0 if report is None else int(sum(d.get("failed_cells", 0) for d in report.model.values()))
+        return self._model_total("failed_cells")
+
+    @property
+    def model_inaccurate_cells(self) -> int:
+        """Cells of the last update whose rows came from an inaccurate ("almost solved") MLE solve."""
+        return self._model_total("inaccurate_cells")
+
+    def _model_total(self, key: str) -> int:
+        report = self.last_report  # None when the guard skipped the update
+        return 0 if report is None else int(sum(d.get(key, 0) for d in report.model.values()))
 
 
 class ReinforceAgent:

@@ -29,10 +29,9 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
     agent = make_agent(config, setup)
     env_rng, algo_rng = seed_streams(seed)
     curves = {"return": [], "return_se": [], "failures": [], "update_seconds": [], "sample_seconds": [],
-              "random_actions": [], "model_failed_cells": []}
+              "random_actions": [], "model_failed_cells": [], "model_inaccurate_cells": []}
     guard_log = []  # the adaptation loop's decisions (DPO only): rollbacks, holds, refused updates, promotions
     calibration = []  # per DPO update: what the δ-MDP predicted for the batch's θ and for θ'
-
     thetas = [agent.theta.tolist()]
     visits = {}
     dims = config.get("report", {}).get("visitation_dims")
@@ -51,6 +50,7 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
         curves["update_seconds"].append(learned - sampled)
         curves["random_actions"].append(int(agent.random_actions(ro)))
         curves["model_failed_cells"].append(getattr(agent, "model_failed_cells", 0))
+        curves["model_inaccurate_cells"].append(getattr(agent, "model_inaccurate_cells", 0))
         thetas.append(agent.theta.tolist())
         if getattr(agent, "last_step", None) is not None:
             entry, calibrated = step_records(iteration, agent.last_step)
@@ -84,6 +84,10 @@ def summarise(config: dict, results: list[dict]) -> dict:
             "model_failed_cells": int(sum(sum(r["curves"]["model_failed_cells"]) for r in results)),
             # the adaptation loop's guard (DPO with a guard section): rollbacks to the best executed θ
             "rollbacks": int(sum(e["decision"] == "rollback" for r in results for e in r.get("guard", []))),
+            # cells whose rows came from an "almost solved" MLE answer within the bounds (mle_model.py);
+            # seed files written before the count existed, and ROS runs (delta model), have no such curve
+            "model_inaccurate_cells": int(sum(sum(r["curves"].get("model_inaccurate_cells", []))
+                                              for r in results)),
         },
         "theta_final": [r["thetas"][-1] for r in results],
         "timing": {
