@@ -16,14 +16,14 @@ batch:
   episodes: 10
   steps: 200
   mode: episodic          # episodic: reset before each episode; continuous: one stream, never reset
-grid:
-  bins: [5, 5, 5, 5, 5, 5, 5, 5, 5]
+grid:                     # 5 bins on compass, gyro and magnetometer, one on accelerometer and velocimeter
+  bins: [1, 1, 5, 5, 5, 5, 5, 1, 1]
   low: null               # null: bounds from the first batch
   high: null
   sink: false
 dpo:
   alpha: 0.005
-  lam: 0.05
+  lam: 0.01               # the pull toward the old θ (thesis 0.05): small steps are the guard's to undo
   model: delta
   lipschitz: 0.0
   horizon: 200            # γ = 1: finite-horizon planning over one episode
@@ -36,9 +36,12 @@ dpo:
   predict: true           # the δ-MDP's value of θ and θ' for every update: the calibration record
 guard:                    # dpo_ros/adaptation/guard.py: roll back to the best executed θ when batches say worse
   enabled: true
-  window: 3               # batches of the learned policies compared with the anchor
+  window: 3               # batches of the learned policies compared with the anchor (fast drops) ...
+  long_window: 10         # ... and the mean of up to this many since the anchor (slow drifts)
   z: 2.0                  # standard errors of the difference that count as significant
-  max_rollbacks: 2        # rollbacks in a row before the guard holds the anchor (resumes if conditions change)
+  max_rollbacks: 2        # rollbacks in a row before the guard holds the anchor ...
+  hold_batches: 10        # ... for this many batches, doubling per hold without a promotion
+  resume_z: 4.0           # a held anchor this far below its own earlier batches: conditions changed
   model_check: false      # also refuse a θ' the δ-MDP predicts worse than θ
 pgpe:
   alpha: 1.0
@@ -56,7 +59,11 @@ factory:                  # the pre-deployment PGPE training (python -m dpo_ros.
   validation_episodes: 30
   evaluation_episodes: 100
 algorithms:
-  dpo: {}                 # the thesis settings above
+  # The default: one configuration for every compass fault, chosen on tuning seeds 100-103 over offsets
+  # -35, 20 and 35 (docs/results.md, "One default for every fault"): grid and λ above, with the guard.
+  dpo: {}
+  # The thesis's settings (§6.3): 5 bins on all nine readings, λ 0.05, no guard.
+  dpo-thesis: {grid.bins: [5, 5, 5, 5, 5, 5, 5, 5, 5], dpo.lam: 0.05, guard.enabled: false}
   # The grid over the navigation sensors only (compass, gyro, velocimeter: 5⁵ cells; accelerometer and
   # magnetometer in one bin each, as the goal-seeking task does not depend on them) and λ 0.1, both
   # chosen on tuning seeds 100-104 (docs/results.md, "Beyond the thesis settings").

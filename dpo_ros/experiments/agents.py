@@ -126,7 +126,7 @@ class PGPEAgent:
         return int(rollout.alive.sum())
 
 
-AGENTS = {"dpo": DPOAgent, "dpo-interval": DPOAgent, "dpo-linear": DPOAgent, "dpo-nav": DPOAgent,
+AGENTS = {"dpo": DPOAgent, "dpo-thesis": DPOAgent, "dpo-interval": DPOAgent, "dpo-linear": DPOAgent, "dpo-nav": DPOAgent,
           "dpo-nearest": DPOAgent, "reinforce": ReinforceAgent, "reinforce-star": ReinforceAgent, "pgpe": PGPEAgent}
 # Presets the ROS learner may run: deterministic ones only.
 DPO_VARIANTS = tuple(name for name, cls in AGENTS.items() if cls is DPOAgent)
