@@ -97,3 +97,22 @@ def test_model_check_needs_predictions():
     dpo = make_dpo(config, task_setup(config, 0))
     with pytest.raises(ValueError, match="dpo.predict"):
         AdaptationLoop(dpo, Guard(GuardConfig(model_check=True)))
+
+
+def test_the_loop_rolls_back_to_an_executed_theta_and_skips_the_update():
+    from dpo_ros.experiments.config import resolve_config
+    from dpo_ros.experiments.setups import make_dpo, task_setup
+
+    config = resolve_config("robot-adaptation", "dpo", ["batch.episodes=2", "batch.steps=60"])
+    setup = task_setup(config, 5)
+    loop = AdaptationLoop(make_dpo(config, setup), Guard(GuardConfig()))
+    executed, rng = [], np.random.default_rng(0)
+    planted = [0.0, -2.0, -2.0, -2.0]  # the learned θs score far below θ0: the third of them calls a rollback
+    for level in planted:
+        executed.append(loop.theta.copy())
+        batch = setup.collect(lambda s, e, th=loop.theta.copy(): setup.policy.act(th, s), None).to_batch()
+        step = loop.step(batch, rng.normal(level, 0.2, 10))
+    assert step.decision == "rollback" and step.report is None and "below the anchor" in step.reason
+    np.testing.assert_array_equal(step.theta, executed[0])  # θ0, already executed: no new kind of action
+    np.testing.assert_array_equal(loop.theta, executed[0])
+    assert not np.array_equal(executed[1], executed[0])  # the updates before it did move θ

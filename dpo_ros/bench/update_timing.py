@@ -56,8 +56,14 @@ def _argsort_seconds(n: int, repeats: int) -> float:
     return float(np.median(times))
 
 
+# Per task, the preset each recorded batch is also timed with (same batch, same run): the robot's
+# previous default, the thesis settings.
+COMPARED_PRESET = {"robot-adaptation": "dpo-thesis"}
+
+
 def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple = ()) -> dict:
     config, setup, batches = recorded_batches(task, warmup_updates, overrides=overrides)
+    against = COMPARED_PRESET.get(task)
     parallel = _parallel_solver_config(config)
     results = {}
     for name, (batch, theta) in batches.items():
@@ -76,6 +82,12 @@ def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple 
                   f"({now_cpu * 1000:.2f} CPU) vs the previous {baseline['before']} {before_wall * 1000:.2f} ms "
                   f"({before_cpu * 1000:.2f} CPU), ×{before_cpu / now_cpu:.2f} CPU, same run | {baseline['agreement']}",
                   flush=True)
+        if against is not None:
+            other = time_update(resolve_config(task, against, list(overrides)), setup, batch, theta, repeats)
+            r[against] = other
+            print(f"{task} {name}, the same batch with {against}: total {other['median_ms']['total']:.2f} ms "
+                  f"({other['cells']} cells, {other['fictitious']} fictitious samples) — the default takes "
+                  f"{r['median_ms']['total'] / other['median_ms']['total']:.2f}× its time, same run", flush=True)
         if parallel is not None:
             time_update(parallel, setup, batch, theta, 1)  # untimed: starts the solver's worker processes
             p = time_update(parallel, setup, batch, theta, repeats)
