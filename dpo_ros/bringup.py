@@ -17,20 +17,19 @@ import sys
 import time
 from pathlib import Path
 
+from sim_bridge.world import WORLD_KEYS, WorldConfig
+
 from .experiments.agents import DPO_VARIANTS
-from .experiments.config import ConfigError, resolve_config
+from .experiments.config import ConfigError, resolve_with_options
 from .experiments.setups import robot_theta0
 from .nodes.run_store import RunStore
 
-WORLD_KEYS = ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
-              "compass_offset_deg")
-
 
 def build_config(args) -> dict:
-    config = resolve_config("robot-adaptation", args.algo, args.set or [])
-    config["iterations"] = args.iterations
+    """The task config with the user's --set values; --iterations and --batch-mode only when given."""
+    config = resolve_with_options("robot-adaptation", args.algo, args.set or [], {
+        "iterations": ("--iterations", args.iterations), "batch.mode": ("--batch-mode", args.batch_mode)})
     config["seed"] = args.seed
-    config["batch"]["mode"] = args.batch_mode
     return config
 
 
@@ -40,7 +39,7 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
     hold = config["batch"]["steps"] if episodic and mode == "lockstep" else 0
     world = [arg for key in WORLD_KEYS for arg in ("-p", f"{key}:={json.dumps(config['env'][key])}")]
     theta = robot_theta0(config["policy"]["theta0"]).ravel().tolist()
-    dt = 0.002 * config["env"]["frame_skip"]
+    dt = WorldConfig.from_dict(config["env"]).control_period_ns / 1e9
     return {
         "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
                             "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}", *world],
@@ -72,10 +71,11 @@ def stop(processes: dict, timeout: float = 10.0) -> None:
 
 def run(args) -> int:
     out = Path(args.out)
+    requested = build_config(args)  # before anything is written: a bad command line leaves no run directory
     store = RunStore(out)
     config = store.load_config()
     if config is None:
-        config = build_config(args)
+        config = requested
         store.save_config(config)
     else:
         state = store.load_state() or {}
@@ -126,21 +126,26 @@ def _report(out: Path, seconds: float) -> int:
     return 0 if audit["random_actions"] == 0 else 1
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m dpo_ros.bringup", description=__doc__.split("\n\n")[0])
     parser.add_argument("task", choices=["robot-adaptation"])
-    parser.add_argument("--iterations", type=int, default=100)
+    parser.add_argument("--iterations", type=int, help="DPO iterations (default: the task config's iterations)")
     parser.add_argument("--out", required=True, help="run directory (an unfinished one is resumed)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--algo", choices=DPO_VARIANTS, default="dpo",
                         help="DPO preset of config/tasks/robot_adaptation.yaml (default: the thesis settings)")
     parser.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override any config value")
     parser.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
-    parser.add_argument("--batch-mode", choices=["episodic", "continuous"], default="episodic")
+    parser.add_argument("--batch-mode", choices=["episodic", "continuous"],
+                        help="default: the task config's batch.mode")
     parser.add_argument("--realtime-factor", type=float, default=1.0)
     parser.add_argument("--domain-id", type=int, default=1 + os.getpid() % 100,
                         help="ROS_DOMAIN_ID of the three nodes (default: from the process id)")
-    args = parser.parse_args(argv)
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
     try:
         return run(args)
     except ConfigError as err:

@@ -27,7 +27,7 @@ from std_srvs.srv import Trigger
 
 from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS, spin_main, stamp
 from dpo_ros.nodes.wire import MalformedMessage, decode_command, step_to_time
-from sim_bridge.world import World, WorldConfig
+from sim_bridge.world import WORLD_KEYS, World, WorldConfig
 
 MODES = ("lockstep", "realtime")
 STARTUP_REPUBLISH_S = 0.5  # until the first command: subscribers may not have matched yet
@@ -42,22 +42,21 @@ class SimBridge(Node):
         self.declare_parameter("realtime_factor", 1.0, ParameterDescriptor(description="realtime: sim speed-up"))
         self.declare_parameter("episode_steps", 0, ParameterDescriptor(
             description="lockstep: hold after this many steps of an episode until ~/reset (0: never hold)"))
-        for name in ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance"):
-            self.declare_parameter(name, getattr(world_defaults, name), ParameterDescriptor(read_only=True))
-        self.declare_parameter("compass_offset_deg", 0.0, ParameterDescriptor(
-            description="goal-compass fault in degrees (counter-clockwise); may change at run time"))
+        for name in WORLD_KEYS:
+            # Only the fault may change at run time; the other constants shape the world when it is built.
+            descriptor = (ParameterDescriptor(
+                description="goal-compass fault in degrees (counter-clockwise); may change at run time")
+                if name == "compass_offset_deg" else ParameterDescriptor(read_only=True))
+            self.declare_parameter(name, getattr(world_defaults, name), descriptor)
         p = {name: self.get_parameter(name).value for name in
-             ("seed", "mode", "realtime_factor", "episode_steps", "frame_skip", "goal_radius", "goal_bonus",
-              "placement_extent", "goal_min_distance", "compass_offset_deg")}
+             ("seed", "mode", "realtime_factor", "episode_steps", *WORLD_KEYS)}
         if p["mode"] not in MODES:
             raise ValueError(f"sim_bridge mode must be one of {MODES}, got {p['mode']!r}")
         if not p["realtime_factor"] > 0:
             raise ValueError(f"realtime_factor must be > 0, got {p['realtime_factor']}")
         self.mode, self.episode_steps = p["mode"], int(p["episode_steps"])
-        world_keys = ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
-                      "compass_offset_deg")
-        self.world = World({k: p[k] for k in world_keys}, seed=int(p["seed"]))
-        self.dt_ns = int(round(self.world.model.opt.timestep * self.world.config.frame_skip * 1e9))
+        self.world = World({k: p[k] for k in WORLD_KEYS}, seed=int(p["seed"]))
+        self.dt_ns = self.world.config.control_period_ns
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.pub_imu = self.create_publisher(Imu, "imu", STREAM_QOS)

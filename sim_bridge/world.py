@@ -40,6 +40,7 @@ differ by up to 1.3 rad/s).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -116,10 +117,25 @@ class WorldConfig:
 
     @classmethod
     def from_dict(cls, values: Mapping[str, object]) -> "WorldConfig":
-        unknown = set(values) - {f.name for f in fields(cls)}
+        unknown = set(values) - set(WORLD_KEYS)
         if unknown:
             raise ValueError(f"unknown WorldConfig keys: {sorted(unknown)}")
         return cls(**values)
+
+    @property
+    def control_period_ns(self) -> int:
+        """One control step: frame_skip physics steps of the model's own timestep."""
+        return int(round(physics_timestep() * self.frame_skip * 1e9))
+
+
+# The world's constants, in declaration order: what a node or a task config may set.
+WORLD_KEYS = tuple(f.name for f in fields(WorldConfig))
+
+
+@functools.cache
+def physics_timestep() -> float:
+    """The physics step of models/point_robot.xml in seconds (its <option timestep>)."""
+    return float(mujoco.MjModel.from_xml_path(str(MODEL_PATH)).opt.timestep)
 
 
 def observation_from_sensors(readings: Mapping[str, object]) -> np.ndarray:

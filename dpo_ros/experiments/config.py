@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import copy
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping, Optional
 
 import yaml
 
@@ -52,4 +52,24 @@ def resolve_config(task: str, algo: str, assignments: Iterable[str] = ()) -> dic
         set_key(config, key, value)
     for text in assignments:
         set_key(config, *parse_assignment(text))
+    return config
+
+
+def resolve_with_options(task: str, algo: str, assignments: Iterable[str],
+                         options: Mapping[str, tuple[str, Optional[Any]]], set_name: str = "--set") -> dict:
+    """``resolve_config``, then the options that were given on top: ``options`` maps a config key to
+    (the option's name, its value or None when it was not given). A given option and a ``set_name``
+    assignment of the same key with another value are an error naming both, never a silent winner."""
+    assignments = list(assignments)
+    assigned = {}
+    for text in assignments:
+        key, value = parse_assignment(text)
+        assigned[key] = (text, value)
+    config = resolve_config(task, algo, assignments)
+    for key, (name, value) in options.items():
+        if value is None:
+            continue
+        if key in assigned and assigned[key][1] != value:
+            raise ConfigError(f"{name} {value} conflicts with {set_name} {assigned[key][0]}: give one of them")
+        set_key(config, key, value)
     return config

@@ -28,11 +28,14 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType, ParameterValu
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from sim_bridge.world import WorldConfig
+
 from ..experiments.agents import DPO_VARIANTS, DPOAgent
-from ..experiments.config import resolve_config
+from ..experiments.config import resolve_with_options
 from ..experiments.setups import robot_references, task_setup
 from ..tasks.rollout import Rollout
 from .episode_assembly import assemble, rollout_arrays
@@ -51,8 +54,10 @@ class Learner(Node):
         declare = self.declare_parameter
         declare("run_dir", options.run_dir or "", ParameterDescriptor(description="run directory (required)"))
         declare("seed", 0, ParameterDescriptor(description="world seed of the run (references, summary)"))
-        declare("iterations", 100)
-        declare("batch_mode", "episodic", ParameterDescriptor(description="episodic | continuous"))
+        # No defaults: a parameter the user did not set leaves the task config's value (and `set`) alone.
+        declare("iterations", Parameter.Type.INTEGER, ParameterDescriptor(description="default: the config's"))
+        declare("batch_mode", Parameter.Type.STRING, ParameterDescriptor(
+            description="episodic | continuous (default: the config's batch.mode)"))
         declare("algo", "dpo", ParameterDescriptor(description=f"DPO preset: {' | '.join(DPO_VARIANTS)}"))
         declare("set", [""], ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY,
                                                  description="section.key=value overrides of the task config"))
@@ -73,7 +78,7 @@ class Learner(Node):
             raise ValueError(f"batch mode must be one of {BATCH_MODES}, got {self.mode!r}")
         self.setup = task_setup(self.config, self.seed)
         self.agent = DPOAgent(self.config, self.setup)
-        self.dt_ns = int(round(0.002 * self.config["env"]["frame_skip"] * 1e9))
+        self.dt_ns = WorldConfig.from_dict(self.config["env"]).control_period_ns
         self._restore()
 
         self.transitions: dict[int, tuple] = {}
@@ -107,10 +112,11 @@ class Learner(Node):
         if value("algo") not in DPO_VARIANTS:
             raise ValueError(f"learner algo must be one of {', '.join(DPO_VARIANTS)} (deterministic), "
                              f"got {value('algo')!r}")
-        config = resolve_config("robot-adaptation", value("algo"), [s for s in value("set") if s])
-        config["iterations"] = int(value("iterations"))
+        given = lambda name: self.get_parameter_or(name).value  # noqa: E731 (None: not set)
+        config = resolve_with_options("robot-adaptation", value("algo"), [s for s in value("set") if s], {
+            "iterations": ("parameter iterations", given("iterations")),
+            "batch.mode": ("parameter batch_mode", given("batch_mode"))}, set_name="parameter set")
         config["seed"] = int(value("seed"))
-        config["batch"]["mode"] = value("batch_mode")
         return config
 
     def _restore(self) -> None:

@@ -1,0 +1,100 @@
+"""bringup's and the learner's command line: one source of truth for every config value."""
+import json
+import subprocess
+import time
+
+import pytest
+
+import sim_bridge.world
+from dpo_ros.bringup import build_config, main, node_commands, parse_args
+from dpo_ros.experiments.config import ConfigError, resolve_config, resolve_with_options
+from ros_harness import new_domain, start, stop
+from sim_bridge.world import WORLD_KEYS, WorldConfig
+
+
+def bringup_config(*argv):
+    """The config bringup would run with this command line (nothing started, nothing written)."""
+    return build_config(parse_args(["robot-adaptation", "--out", "unused", *argv]))
+
+
+def test_set_values_stand_when_no_flag_is_given():
+    config = bringup_config("--set", "iterations=7", "--set", "batch.mode=continuous")
+    assert config["iterations"] == 7 and config["batch"]["mode"] == "continuous"
+
+
+def test_flags_apply_when_given_and_the_task_config_decides_otherwise():
+    flagged = bringup_config("--iterations", "4", "--batch-mode", "continuous")
+    assert flagged["iterations"] == 4 and flagged["batch"]["mode"] == "continuous"
+    plain, task = bringup_config(), resolve_config("robot-adaptation", "dpo")
+    assert plain == {**task, "seed": 0}  # without flags, config/tasks/robot_adaptation.yaml as it stands
+    agreeing = bringup_config("--iterations", "4", "--set", "iterations=4")
+    assert agreeing["iterations"] == 4
+
+
+@pytest.mark.parametrize("flag, value, assignment", [
+    ("--iterations", "5", "iterations=7"),
+    ("--batch-mode", "episodic", "batch.mode=continuous"),
+])
+def test_a_flag_that_contradicts_a_set_is_an_error_naming_both(tmp_path, capsys, flag, value, assignment):
+    out = tmp_path / "run"
+    assert main(["robot-adaptation", "--out", str(out), flag, value, "--set", assignment]) == 2
+    err = capsys.readouterr().err
+    assert f"{flag} {value}" in err and f"--set {assignment}" in err
+    assert not out.exists()  # refused before anything was written
+
+
+def test_options_error_names_the_callers_words():
+    with pytest.raises(ConfigError, match="parameter iterations 3 conflicts with parameter set iterations=2"):
+        resolve_with_options("robot-adaptation", "dpo", ["iterations=2"], {"iterations": ("parameter iterations", 3)},
+                             set_name="parameter set")
+
+
+def test_node_commands_take_the_control_step_and_world_keys_from_the_world(monkeypatch, tmp_path):
+    config = bringup_config("--set", "env.frame_skip=5")
+    monkeypatch.setattr(sim_bridge.world, "physics_timestep", lambda: 0.001)
+    commands = node_commands(config, tmp_path, "lockstep", 1.0)
+    assert "dt:=0.005" in commands["controller"]  # 5 physics steps of the model's (here 1 ms) timestep
+    sim = commands["sim_bridge"]
+    passed = {sim[i + 1].split(":=")[0] for i, arg in enumerate(sim) if arg == "-p"}
+    assert passed >= set(WORLD_KEYS) and "frame_skip:=5" in sim
+
+
+def test_world_keys_and_control_period_are_the_world_configs():
+    assert WORLD_KEYS == ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
+                          "compass_offset_deg")
+    assert WorldConfig(frame_skip=10).control_period_ns == 20_000_000  # the model's 2 ms step, 50 Hz
+    assert WorldConfig(frame_skip=3).control_period_ns == 6_000_000
+
+
+def learner_config(tmp_path, params):
+    """Start the learner alone with ``params`` and return the config it resolves (or its log on failure)."""
+    run_dir, log = tmp_path / "run", tmp_path / "learner.log"
+    proc = start("dpo_ros.nodes.learner", {"run_dir": str(run_dir), "settle_seconds": 60.0, **params},
+                 new_domain(), log)
+    try:
+        deadline = time.monotonic() + 60
+        while not (run_dir / "config.json").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        stop(proc)
+    if (run_dir / "config.json").exists():
+        return json.loads((run_dir / "config.json").read_text()), log.read_text()
+    return None, log.read_text()
+
+
+def test_learner_parameters_not_given_leave_the_set_values_alone(tmp_path):
+    config, log = learner_config(tmp_path, {"set": "['iterations=2', 'batch.mode=continuous']"})
+    assert config is not None, log[-3000:]
+    assert config["iterations"] == 2 and config["batch"]["mode"] == "continuous"
+
+
+def test_learner_parameter_contradicting_set_is_refused(tmp_path):
+    config, log = learner_config(tmp_path, {"iterations": 3, "set": "['iterations=2']"})
+    assert config is None
+    assert "parameter iterations 3 conflicts with parameter set iterations=2" in log
+
+
+def test_learner_parameters_apply_when_given(tmp_path):
+    config, log = learner_config(tmp_path, {"iterations": 3, "batch_mode": "continuous"})
+    assert config is not None, log[-3000:]
+    assert config["iterations"] == 3 and config["batch"]["mode"] == "continuous"
