@@ -8,7 +8,7 @@ from dpo_ros.nodes.run_store import RunStore
 from dpo_ros.nodes.theta_validation import validate_theta
 from dpo_ros.nodes.wire import (MalformedMessage, decode_command, decode_transition, encode_command,
                                 encode_transition, step_to_time, time_to_step)
-from sim_bridge.world import World, observation_from_sensors
+from sim_bridge.world import World
 
 CURRENT = np.arange(18, dtype=float).reshape(2, 9)
 
@@ -81,12 +81,21 @@ def test_assembler_joins_by_exact_stamp_in_any_order():
     assert asm.add("magnetic_field", 1, first["magnetic_field"]) is None
     stamp, readings = asm.add("goal_compass", 1, first["goal_compass"])
     assert stamp == 1
-    expected = observation_from_sensors({k: v for d in first.values() for k, v in d.items()})
-    np.testing.assert_array_equal(observation_or_none(readings)[0], expected)
+    assert {k: v.tolist() for k, v in readings.items()} == {k: v.tolist() for d in first.values() for k, v in d.items()}
     assert asm.add("velocity", 2, second["velocity"]) is None
     assert asm.add("goal_compass", 2, second["goal_compass"])[0] == 2
     # a late message of an older stamp is dropped, not completed
     assert asm.add("imu", 1, first["imu"]) is None and not asm.pending
+
+
+def test_assembled_readings_give_the_thesis_observation_written_by_hand():
+    asm = ObservationAssembler()
+    asm.add("imu", 7, {"accelerometer": [1.0, 2.0, 3.0], "gyro": [4.0, 5.0, 6.0]})
+    asm.add("magnetic_field", 7, {"magnetometer": [7.0, 8.0, 9.0]})
+    asm.add("velocity", 7, {"velocimeter": [10.0, 11.0, 12.0]})
+    _, readings = asm.add("goal_compass", 7, {"compass": [0.6, 0.8]})
+    # accel x, y | compass cos, sin | gyro z | magnetometer x, y | velocimeter x, y
+    np.testing.assert_array_equal(observation_or_none(readings)[0], [1, 2, 0.6, 0.8, 6, 7, 8, 10, 11])
 
 
 def test_nan_reading_gives_no_observation_and_a_reason():
