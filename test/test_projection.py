@@ -130,6 +130,21 @@ def test_project_is_deterministic():
         assert getattr(a, name) == getattr(b, name)
 
 
+def test_patience_stops_after_that_many_steps_without_a_lower_loss():
+    # One sample, φ = 1, target 0, W = 1, λ = 0: the gradient is sign(W′), so Adam's first steps are
+    # exactly α (bias-corrected m/√v = 1): W′ = 0.7, 0.4, 0.1 at steps 1..3. Step 4 overshoots to
+    # −0.2 and momentum carries it further; the next loss below 0.1 comes at step 11, 8 steps later.
+    # Patience 7 stops at step 10 with W′ = 0.1; patience 8 reaches step 11 and goes on.
+    one, zero = np.ones((1, 1)), np.zeros((1, 1))
+    run = lambda steps, patience=None: project(one, zero, one, 0.3, 0.0, steps, patience=patience)  # noqa: E731
+    assert run(3).weights[0, 0] == pytest.approx(0.1, abs=1e-7)
+    assert run(10).weights[0, 0] == run(3).weights[0, 0] and run(11).loss_after < 0.06  # the stall, by hand
+    stopped = run(200, patience=7)
+    assert stopped.weights[0, 0] == run(3).weights[0, 0]
+    assert run(200, patience=8).loss_after <= run(11).loss_after  # past the first stall
+    assert run(200).loss_after < 0.01  # without patience: all 200 steps
+
+
 def _staircase(n_cells=8, per_cell=50):
     """States uniform on [-1, 1] in equal cells, the cell of each and its centre."""
     states = (np.arange(n_cells * per_cell)[:, None] + 0.5) / (n_cells * per_cell / 2) - 1.0
