@@ -18,7 +18,7 @@ from dpo_ros.bringup import node_commands
 from dpo_ros.core import LinearPolicy
 from dpo_ros.experiments.config import resolve_config
 from dpo_ros.experiments.runner import run_seed
-from dpo_ros.experiments.setups import load_factory_theta
+from dpo_ros.experiments.setups import load_factory_theta, task_setup
 from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS
 from dpo_ros.nodes.run_store import RunStore
 from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, stop
@@ -26,10 +26,16 @@ from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, stop
 SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1"]
 
 
-def offline_thetas(iterations, seed=0, sets=SMALL):
+def offline_run(iterations, seed=0, sets=SMALL):
+    """The offline runner's θ sequence and return curve, and the rewards of every batch it collected."""
     config = resolve_config("robot-adaptation", "dpo", sets)
     config["iterations"] = iterations
-    return run_seed(config, seed)["thetas"]
+    result = run_seed(config, seed)
+    # The robot's batches do not depend on an rng: replaying the θ sequence in a fresh setup collects them again.
+    setup = task_setup(config, seed)
+    rewards = [setup.collect(lambda states, episodes, theta=np.asarray(theta): setup.policy.act(theta, states),
+                             None).rewards for theta in result["thetas"][:-1]]
+    return result["thetas"], result["curves"]["return"], rewards
 
 
 def test_lockstep_run_is_bit_identical_to_the_offline_runner_and_audits_clean(tmp_path):
@@ -39,9 +45,14 @@ def test_lockstep_run_is_bit_identical_to_the_offline_runner_and_audits_clean(tm
     done = subprocess.run(args, capture_output=True, text=True, timeout=240, cwd=ROOT)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert "iter    3/3" in done.stdout and "0 mismatches, 0 random actions" in done.stdout
-    ros = json.loads((out / "thetas_seed0.json").read_text())
-    assert ros == offline_thetas(3)  # every θ of the sequence, bit for bit
+    thetas, returns, rewards = offline_run(3)
+    assert json.loads((out / "thetas_seed0.json").read_text()) == thetas  # every θ of the sequence, bit for bit
     summary = json.loads((out / "summary.json").read_text())
+    assert summary["curves"]["return"] == [returns]  # the return curve, bit for bit
+    stored = list(RunStore(out).all_episodes())
+    assert [(it, ep) for it, ep, _ in stored] == [(it, 2 * it + e) for it in range(3) for e in range(2)]
+    for iteration, episode, record in stored:  # every reward of every stored episode, bit for bit
+        assert record["rewards"].tobytes() == rewards[iteration][episode - 2 * iteration].tobytes()
     assert summary["audit"]["commands_checked"] == 3 * 2 * 40 and summary["audit"]["mismatches"] == 0
     assert summary["summary"]["random_actions"] == 0 and "recovery" in summary["summary"]
     assert (out / "figure.png").stat().st_size > 0
@@ -97,7 +108,7 @@ def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
     finally:
         stop(*procs.values())
     resumed = json.loads((out / "thetas_seed0.json").read_text())
-    assert resumed == offline_thetas(3)
+    assert resumed == offline_run(3)[0]
     # each batch stored exactly its two episodes, numbered in order
     stored = [(it, ep) for it, ep, _ in RunStore(out).all_episodes()]
     assert stored == [(0, 0), (0, 1), (1, 2), (1, 3), (2, 4), (2, 5)]
