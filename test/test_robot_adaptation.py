@@ -2,10 +2,12 @@
 import numpy as np
 import pytest
 
+from dpo_ros.core import DPO, LinearPolicy
 from dpo_ros.experiments.config import resolve_config
+from dpo_ros.experiments.references import robot_policy_return
 from dpo_ros.experiments.runner import run_seed
 from dpo_ros.experiments.setups import TASKS, robot_references
-from sim_bridge.world import OBSERVATION_NAMES
+from sim_bridge.world import OBSERVATION_NAMES, World
 
 SMALL = ["batch.episodes=3", "batch.steps=60", "reference.episodes=3"]
 
@@ -30,14 +32,47 @@ def test_continuous_and_episodic_references_differ():
     assert refs["episodic"]["postfault_return"] != pytest.approx(refs["continuous"]["postfault_return"], abs=1e-6)
 
 
-def test_short_adaptation_run_executes_no_random_action_and_reports_recovery():
-    config = resolve_config("robot-adaptation", "dpo", SMALL)
-    config["iterations"] = 3
-    result = run_seed(config, 0)
-    assert result["curves"]["random_actions"] == [0, 0, 0]
-    assert len(result["thetas"]) == 4
-    assert not np.allclose(result["thetas"][0], result["thetas"][-1])  # it learned something
+# Every setting the learning tests depend on, spelled out: they must not move with the task's defaults.
+LEARNING = ["batch.episodes=5", "batch.steps=200", "batch.mode=episodic", "reference.episodes=5",
+            "env.compass_offset_deg=20.0", "policy.theta0=factory", "grid.bins=[1, 1, 5, 5, 5, 1, 1, 5, 5]",
+            "grid.low=null", "grid.high=null", "grid.sink=false", "dpo.alpha=0.02", "dpo.lam=0.1", "dpo.model=delta",
+            "dpo.lipschitz=0.0", "dpo.horizon=200", "dpo.epsilon=1.0e-7", "dpo.tie_tolerance=1.0e-6",
+            "dpo.projection_steps=1000", "dpo.projection_patience=100", "dpo.projection_targets=nearest"]
+
+
+def test_short_adaptation_run_improves_on_the_faulty_robot_without_random_actions():
+    config = resolve_config("robot-adaptation", "dpo", LEARNING)
+    config["iterations"] = 8
+    result = run_seed(config, 2)
+    assert result["curves"]["random_actions"] == [0] * 8 and len(result["thetas"]) == 9
     assert set(result["references"]) == {"prefault_return", "postfault_return"}
+    # Direction, on the reference's own episodes (paired: batch-to-batch luck cancels): the final θ
+    # scores 4.10 there against the faulty factory policy's 3.05 (seed 2).
+    final = robot_policy_return(np.asarray(result["thetas"][-1]), config["env"], 2, 5, 200)
+    assert final > result["references"]["postfault_return"] + 0.5
+
+
+def test_the_learner_learns_from_the_worlds_rewards_in_order(monkeypatch):
+    # Replays each batch on a bare World (its reset sequence, the θ of that iteration) and compares
+    # what DPO.update received: states and rewards bit for bit, so a negated or shifted reward fails.
+    config = resolve_config("robot-adaptation", "dpo", LEARNING + ["batch.episodes=2", "batch.steps=50"])
+    config["iterations"] = 2
+    batches = []
+    update = DPO.update
+    monkeypatch.setattr(DPO, "update", lambda self, batch: (batches.append(batch), update(self, batch))[1])
+    thetas = run_seed(config, 5)["thetas"]
+    world, policy = World(config["env"], seed=5), LinearPolicy(9, [-1.0, -1.0], [1.0, 1.0])
+    for batch, theta in zip(batches, thetas):
+        states, rewards = [], []
+        for _ in range(2):
+            obs = world.reset()
+            for _ in range(50):
+                states.append(obs)
+                obs, reward, _ = world.step(policy.act(np.asarray(theta), obs[None])[0])
+                rewards.append(reward)
+        assert batch.states.tobytes() == np.array(states).tobytes()
+        assert batch.rewards.tobytes() == np.array(rewards).tobytes()
+    assert len(batches) == 2
 
 
 def test_dpo_nav_preset_aggregates_only_the_navigation_sensors():
