@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup test demo bench clean
+.PHONY: setup test demo bench mutation clean
 
 setup: $(STAMP)
 
@@ -27,5 +27,19 @@ demo: setup
 bench: setup
 	$(PY) -m dpo_ros.bench
 
+MUTATION_STAMP := $(VENV)/.mutation-installed
+MUTATION_CHILDREN ?= 2
+
+$(MUTATION_STAMP): $(STAMP) requirements-mutation.txt
+	$(PY) -m pip install --quiet -r requirements-mutation.txt
+	touch $(MUTATION_STAMP)
+
+# Mutation testing of dpo_ros/core and the θ validation (setup.cfg [mutmut], docs/testing.md); not in `make test`.
+# One BLAS thread per test process: the mutmut children already fill the cores.
+mutation: $(MUTATION_STAMP)
+	OPENBLAS_NUM_THREADS=1 nice -n 10 $(VENV)/bin/mutmut run --max-children $(MUTATION_CHILDREN) > mutation-run.log 2>&1 \
+		|| (tail -c 3000 mutation-run.log; exit 1)
+	$(PY) tools/mutation_report.py mutation-report.txt
+
 clean:
-	rm -rf $(VENV) build install log
+	rm -rf $(VENV) build install log mutants

@@ -1,5 +1,8 @@
-"""The README's two commands are what CI runs, and the package metadata parses as ROS expects."""
+"""The README's two commands are what CI runs, the package metadata parses as ROS expects, and the learner has no
+random number generator."""
+import io
 import re
+import tokenize
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -29,3 +32,18 @@ def test_setup_cfg_installs_scripts_where_ros2_run_looks():
     assert "script_dir=$base/lib/dpo_ros" in cfg
     assert "install_scripts=$base/lib/dpo_ros" in cfg
     assert (ROOT / "resource" / "dpo_ros").exists()
+
+
+def code_names(path: Path) -> set[str]:
+    """Every name token of a Python file, comments and strings left out."""
+    tokens = tokenize.generate_tokens(io.StringIO(path.read_text()).readline)
+    return {tok.string for tok in tokens if tok.type == tokenize.NAME}
+
+
+def test_no_random_number_generator_in_the_learner_or_the_nodes():
+    # Determinism and "zero random actions" rest on it: nothing in core or the nodes may draw.
+    banned = {"random", "default_rng", "SeedSequence", "Generator", "RandomState", "secrets"}
+    files = sorted((ROOT / "dpo_ros" / "core").glob("*.py")) + sorted((ROOT / "dpo_ros" / "nodes").glob("*.py"))
+    assert len(files) > 10
+    found = {str(f.relative_to(ROOT)): sorted(code_names(f) & banned) for f in files}
+    assert {f: names for f, names in found.items() if names} == {}
