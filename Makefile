@@ -29,6 +29,8 @@ bench: setup
 
 MUTATION_STAMP := $(VENV)/.mutation-installed
 MUTATION_CHILDREN ?= 2
+# mutmut name patterns to check only some mutants, e.g. MUTANTS='dpo_ros.core.grid.*' (default: all).
+MUTANTS ?=
 
 $(MUTATION_STAMP): $(STAMP) requirements-mutation.txt
 	$(PY) -m pip install --quiet -r requirements-mutation.txt
@@ -37,7 +39,7 @@ $(MUTATION_STAMP): $(STAMP) requirements-mutation.txt
 # Mutation testing of dpo_ros/core and the θ validation (setup.cfg [mutmut], docs/testing.md); not in `make test`.
 # One BLAS thread per test process: the mutmut children already fill the cores.
 mutation: $(MUTATION_STAMP)
-	OPENBLAS_NUM_THREADS=1 nice -n 10 $(VENV)/bin/mutmut run --max-children $(MUTATION_CHILDREN) > mutation-run.log 2>&1 \
+	OPENBLAS_NUM_THREADS=1 nice -n 10 $(VENV)/bin/mutmut run --max-children $(MUTATION_CHILDREN) $(MUTANTS) > mutation-run.log 2>&1 \
 		|| (tail -c 3000 mutation-run.log; exit 1)
 	$(PY) tools/mutation_report.py mutation-report.txt
 

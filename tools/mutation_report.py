@@ -6,7 +6,8 @@ Run from the repository root after ``mutmut run`` (``make mutation`` does both):
 
 A survivor is a planted bug that every selected test let pass: either a test
 is missing, or the mutant is equivalent (behaves like the original) — the diff
-says which. Timeouts count as killed by mutmut's own score but are listed too.
+says which. Timeouts count as killed by mutmut's own score but are listed too;
+mutants not checked (a partial run) are only counted.
 """
 from __future__ import annotations
 
@@ -40,7 +41,8 @@ def main(argv: list[str]) -> int:
         print("no mutmut results: run `make mutation` first", file=sys.stderr)
         return 1
     counts = Counter(statuses.values())
-    listed = sorted(name for name, status in statuses.items() if status != "killed")
+    # "not checked": outside the MUTANTS patterns of a partial run, or the run was stopped; counted only.
+    listed = sorted(name for name, status in statuses.items() if status not in ("killed", "not checked"))
     lines = [f"mutmut report, {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC: {len(statuses)} mutants",
              ", ".join(f"{status} {n}" for status, n in sorted(counts.items())), ""]
     for name in listed:
