@@ -31,6 +31,11 @@ def world_settings(env: dict, episodes: int, steps: int) -> dict:
     return world
 
 
+def task_world(config: dict) -> dict:
+    """The World settings of a resolved robot-adaptation config (its env section and batch size)."""
+    return world_settings(config["env"], config["batch"]["episodes"], config["batch"]["steps"])
+
+
 class RobotAdaptation:
     state_dim = len(OBSERVATION_NAMES)
     gamma = 1.0
