@@ -20,9 +20,9 @@ test: setup
 
 DEMO_DIR ?= runs/demo-$(shell date +%Y%m%d-%H%M%S)
 
-# The deployed-robot setting (one uninterrupted stream per batch) with the preset tuned for this fault.
+# The compass-fault adaptation over ROS 2 with the task's default settings (config/tasks/robot_adaptation.yaml).
 demo: setup
-	$(PY) -m dpo_ros.bringup robot-adaptation --algo dpo-nav --batch-mode continuous --out $(DEMO_DIR)
+	$(PY) -m dpo_ros.bringup robot-adaptation --out $(DEMO_DIR)
 
 bench: setup
 	$(PY) -m dpo_ros.bench
