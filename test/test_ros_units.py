@@ -29,6 +29,15 @@ def test_bad_theta_is_rejected_with_a_reason(values, message):
     assert theta is None and message in reason
 
 
+def test_a_rollback_to_an_executed_theta_may_exceed_the_step_bound_and_nothing_else_may():
+    earlier = CURRENT - 3.0  # a version the controller ran before
+    theta, reason = validate_theta(earlier.ravel().tolist(), CURRENT, 0.5, executed=[CURRENT, earlier])
+    assert reason == "" and np.array_equal(theta, earlier)
+    nearly = earlier.copy()
+    nearly[1, 4] += 1e-12  # not bit-identical: an unknown θ, bounded as any
+    assert "exceeds max_theta_step" in validate_theta(nearly.ravel().tolist(), CURRENT, 0.5, executed=[earlier])[1]
+
+
 def test_inf_theta_is_rejected():
     values = CURRENT.ravel().tolist()
     values[5] = float("inf")

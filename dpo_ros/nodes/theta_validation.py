@@ -1,4 +1,4 @@
-"""The controller's acceptance test for a new θ: shape, finite values, bounded step."""
+"""The controller's acceptance test for a new θ: shape, finite values, bounded step (or an executed θ)."""
 from __future__ import annotations
 
 from typing import Optional, Sequence
@@ -6,8 +6,13 @@ from typing import Optional, Sequence
 import numpy as np
 
 
-def validate_theta(new: Sequence[float], current: np.ndarray, max_step: float) -> tuple[Optional[np.ndarray], str]:
-    """(θ as the current's shape, "") if acceptable, else (None, reason)."""
+def validate_theta(new: Sequence[float], current: np.ndarray, max_step: float,
+                   executed: Sequence[np.ndarray] = ()) -> tuple[Optional[np.ndarray], str]:
+    """(θ as the current's shape, "") if acceptable, else (None, reason).
+
+    The step bound limits how far one update moves behaviour into the unknown; a θ bit-identical to one in
+    ``executed`` (a version this controller already ran: the learner's guard rolling back) is exempt.
+    """
     try:
         values = np.asarray(list(new), dtype=np.float64)
     except (TypeError, ValueError):
@@ -19,6 +24,6 @@ def validate_theta(new: Sequence[float], current: np.ndarray, max_step: float) -
         return None, f"theta contains NaN or Inf at indices {bad}"
     theta = values.reshape(current.shape)
     step = float(np.max(np.abs(theta - current)))
-    if step > max_step:
+    if step > max_step and not any(np.array_equal(theta, known) for known in executed):
         return None, f"theta step {step:.6g} exceeds max_theta_step {max_step:.6g}"
     return theta, ""
