@@ -1,4 +1,4 @@
-"""``python -m dpo_ros.bench [update|world|ros]``: runnable benchmarks, ratios against same-run baselines.
+"""``python -m dpo_ros.bench [update|world|ros|guard]``: runnable benchmarks, ratios against same-run baselines.
 
 Without a sub-command every benchmark runs.
 """
@@ -29,7 +29,13 @@ def _ros(args) -> None:
     ros_system.run(args.domain_id)
 
 
-BENCHES = {"update": _update, "world": _world, "ros": _ros}
+def _guard(args) -> None:
+    from . import guard_rates
+
+    guard_rates.run(range(args.first_seed, args.first_seed + args.seeds), args.iterations)
+
+
+BENCHES = {"update": _update, "world": _world, "ros": _ros, "guard": _guard}
 
 
 def main(argv=None) -> int:
@@ -45,6 +51,10 @@ def main(argv=None) -> int:
     world.add_argument("--steps", type=int, default=20_000)
     ros = sub.add_parser("ros", help="lockstep steps/s vs a bare ping-pong, realtime latency")
     ros.add_argument("--domain-id", type=int, default=90)
+    guard = sub.add_parser("guard", help="the rollback guard on real robot batches: false alarms, detection time")
+    guard.add_argument("--seeds", type=int, default=4)
+    guard.add_argument("--first-seed", type=int, default=100)
+    guard.add_argument("--iterations", type=int, default=100)
     args = parser.parse_args(argv)
     if args.what is not None:
         BENCHES[args.what](args)
