@@ -61,7 +61,7 @@ def test_node_commands_take_the_control_step_and_world_keys_from_the_world(monke
 
 def test_world_keys_and_control_period_are_the_world_configs():
     assert WORLD_KEYS == ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
-                          "compass_offset_deg")
+                          "compass_offset_deg", "fault_from_step")
     assert WorldConfig(frame_skip=10).control_period_ns == 20_000_000  # the model's 2 ms step, 50 Hz
     assert WorldConfig(frame_skip=3).control_period_ns == 6_000_000
 
@@ -98,3 +98,13 @@ def test_learner_parameters_apply_when_given(tmp_path):
     config, log = learner_config(tmp_path, {"iterations": 3, "batch_mode": "continuous"})
     assert config is not None, log[-3000:]
     assert config["iterations"] == 3 and config["batch"]["mode"] == "continuous"
+
+
+def test_the_fault_schedule_reaches_the_sim_as_a_control_step():
+    from pathlib import Path
+
+    config = resolve_config("robot-adaptation", "dpo", ["env.fault_at_iteration=3", "batch.episodes=4",
+                                                        "batch.steps=50"])
+    config["seed"] = 0
+    sim = node_commands(config, Path("/tmp/run"), "lockstep", 1.0)["sim_bridge"]
+    assert "fault_from_step:=600" in sim and "compass_offset_deg:=20.0" in sim  # 3 batches × 4 × 50 steps

@@ -61,6 +61,24 @@ def test_lockstep_run_is_bit_identical_to_the_offline_runner_and_audits_clean(tm
     assert audit.returncode == 0 and "0 mismatches, 0 actions drawn at random" in audit.stdout
 
 
+def test_lockstep_with_a_mid_run_fault_and_rollbacks_is_the_offline_theta_sequence(tmp_path):
+    # A guard this jumpy rolls back at iterations 2 and 4 (offline, seed 0), the fault appears with batch 2:
+    # the sim's schedule and the learner's rollbacks must give the offline run's θ file byte for byte.
+    sets = SMALL + ["env.fault_at_iteration=2", "guard.window=1", "guard.long_window=1", "guard.z=0.01",
+                    "guard.max_rollbacks=50"]
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "5", "--out", str(out),
+            "--domain-id", str(new_domain()), *[a for s in sets for a in ("--set", s)]]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert done.stdout.count("(rollback)") == 2
+    thetas, returns, _ = offline_run(5, sets=sets)
+    assert json.loads((out / "thetas_seed0.json").read_text()) == thetas
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["curves"]["return"] == [returns] and summary["summary"]["rollbacks"] == 2
+    assert summary["audit"]["mismatches"] == 0 and summary["summary"]["random_actions"] == 0
+
+
 def test_continuous_lockstep_run_learns_from_unbroken_windows_of_one_policy_version(tmp_path):
     out = tmp_path / "run"
     args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
