@@ -33,7 +33,12 @@ def plot_suite(rows: list[dict], out: Path) -> Path:
 
     offsets = sorted({r["offset"] for r in rows})
     series = sorted({(r["algo"], r["mode"]) for r in rows})
-    fig, axes = plt.subplots(1, 1 + len(offsets), figsize=(4.2 * (1 + len(offsets)), 3.6))
+    cols = min(3, 1 + len(offsets))
+    rows_n = -(-(1 + len(offsets)) // cols)
+    fig, grid = plt.subplots(rows_n, cols, figsize=(5.0 * cols, 3.8 * rows_n), squeeze=False)
+    axes = list(grid.flat)
+    for ax in axes[1 + len(offsets):]:
+        ax.set_visible(False)
     ax = axes[0]
     for k, (algo, mode) in enumerate(series):
         pts = [r for r in rows if (r["algo"], r["mode"]) == (algo, mode) and r["recovery"] is not None]
@@ -57,8 +62,9 @@ def plot_suite(rows: list[dict], out: Path) -> Path:
                     ax.axhline(r["prefault"], color=line.get_color(), ls="--", lw=0.8)
         ax.set_title(f"offset {offset:g}° (dashed: pre-fault, dotted: post-fault)", fontsize=8)
         ax.set_xlabel("iteration")
+        ax.set_ylabel("return per 200 steps (mean over seeds)", fontsize=7)
         ax.grid(alpha=0.3)
-    axes[1].set_ylabel("return per 200 steps (mean over seeds)")
+    axes[1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
