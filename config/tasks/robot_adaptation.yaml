@@ -38,7 +38,8 @@ guard:                    # dpo_ros/adaptation/guard.py: roll back to the best e
   enabled: true
   window: 3               # batches of the learned policies compared with the anchor (fast drops) ...
   long_window: 10         # ... and the mean of up to this many since the anchor (slow drifts)
-  z: 2.0                  # standard errors of the difference that count as significant
+  z: 2.0                  # standard errors of the difference that make an improvement significant ...
+  rollback_z: 2.0         # ... and a decline
   max_rollbacks: 2        # rollbacks in a row before the guard holds the anchor ...
   hold_batches: 10        # ... for this many batches, doubling per hold without a promotion
   resume_z: 4.0           # a held anchor this far below its own earlier batches: conditions changed

@@ -44,7 +44,8 @@ class GuardConfig:
     enabled: bool = True
     window: int = 3  # batches of the learned policies compared with the anchor: fast drops
     long_window: int = 10  # ... and the mean of up to this many since the anchor: slow drifts
-    z: float = 2.0  # standard errors of the difference that make a change significant
+    z: float = 2.0  # standard errors of the difference that make an improvement significant (promotion) ...
+    rollback_z: float = 2.0  # ... and a decline (rollback)
     max_rollbacks: int = 2  # rollbacks in a row (no promotion between) before the guard holds the anchor
     hold_batches: int = 10  # ... for this many batches (doubling per hold), then learning is tried again
     resume_z: float = 4.0  # a held anchor's own batches this far below its earlier ones: conditions changed
@@ -55,8 +56,9 @@ class GuardConfig:
             raise ValueError(f"need 1 <= guard.window <= guard.long_window, guard.max_rollbacks >= 1 and "
                              f"guard.hold_batches >= 1, got {self.window}, {self.long_window}, {self.max_rollbacks}, "
                              f"{self.hold_batches}")
-        if not (self.z > 0 and self.resume_z > 0):
-            raise ValueError(f"guard.z and guard.resume_z must be > 0, got {self.z}, {self.resume_z}")
+        if not (self.z > 0 and self.rollback_z > 0 and self.resume_z > 0):
+            raise ValueError(f"guard.z, guard.rollback_z and guard.resume_z must be > 0, got {self.z}, "
+                             f"{self.rollback_z}, {self.resume_z}")
 
 
 @dataclass(frozen=True)
@@ -122,9 +124,9 @@ class Guard:
                 continue
             recent = self.window.last(size)
             diff, se = difference(recent, self.anchor)
-            if diff < -cfg.z * se:
+            if diff < -cfg.rollback_z * se:
                 return self._rollback(f"the last {size} batches average {recent.mean:.3f}, below the anchor's "
-                                      f"{self.anchor.mean:.3f} by {-diff:.3f} > {cfg.z:g} × SE {se:.3f}")
+                                      f"{self.anchor.mean:.3f} by {-diff:.3f} > {cfg.rollback_z:g} × SE {se:.3f}")
         if n < cfg.window:
             return Verdict("learn", "")
         recent = self.window.last(cfg.window)
