@@ -70,3 +70,12 @@ def test_fault_at_iteration_leaves_the_first_batches_healthy():
 def test_fault_at_iteration_must_be_a_whole_number():
     with pytest.raises(ValueError, match="fault_at_iteration"):
         task_setup(resolve_config("robot-adaptation", "dpo", ["env.fault_at_iteration=1.5"]), 0)
+
+
+def test_a_suite_flag_and_a_set_of_the_same_key_are_an_error_naming_both(tmp_path, capsys):
+    assert main(["faults", "--algos", "dpo", "--offsets", "20", "--modes", "episodic", "--seeds", "1",
+                 "--out", str(tmp_path), "--set", "env.compass_offset_deg=35"]) == 2
+    assert "--offsets 20.0 conflicts with --set env.compass_offset_deg=35" in capsys.readouterr().err
+    assert main(["run", "minigolf", "--algo", "dpo", "--iterations", "3", "--set", "iterations=4",
+                 "--out", str(tmp_path / "mg")]) == 2
+    assert "--iterations 3 conflicts with --set iterations=4" in capsys.readouterr().err

@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .config import ConfigError, resolve_config
+from .config import ConfigError, resolve_config, resolve_with_options
 from .plots import plot_learning_figure, plot_visitation
 from .references import TEST_EPISODES
 from .runner import run_experiment
@@ -13,9 +13,7 @@ from .show import SHOWN_EPISODES, show_run
 
 
 def _run(args) -> int:
-    config = resolve_config(args.task, args.algo, args.set or [])
-    if args.iterations is not None:
-        config["iterations"] = args.iterations
+    config = resolve_with_options(args.task, args.algo, args.set or [], {"iterations": ("--iterations", args.iterations)})
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     run_experiment(config, seeds, Path(args.out), workers=args.workers, log_every=args.log_every,
                    resume=args.resume)
@@ -52,9 +50,8 @@ def _sweep(args) -> int:
     dirs = []
     for text in args.grids:
         bins = _parse_grid(text)
-        config = resolve_config(args.task, args.algo, (args.set or []) + [f"grid.bins={bins}"])
-        if args.iterations is not None:
-            config["iterations"] = args.iterations
+        config = resolve_with_options(args.task, args.algo, (args.set or []) + [f"grid.bins={bins}"],
+                                      {"iterations": ("--iterations", args.iterations)})
         out = root / f"{args.algo}-{'x'.join(map(str, bins))}"
         run_experiment(config, list(range(args.seeds)), out, workers=args.workers, log_every=args.log_every,
                        resume=args.resume)

@@ -16,7 +16,7 @@ from typing import Optional
 
 import numpy as np
 
-from .config import resolve_config
+from .config import resolve_with_options
 from .recovery import recovery
 from .runner import load_seed_results, run_experiment, write_json_atomic
 
@@ -34,11 +34,9 @@ def run_name(algo: str, mode: str, offset: float) -> str:
 
 
 def suite_config(algo: str, mode: str, offset: float, sets: list[str], iterations: Optional[int]) -> dict:
-    config = resolve_config("robot-adaptation", algo, list(sets) + [f"batch.mode={mode}",
-                                                                   f"env.compass_offset_deg={offset}"])
-    if iterations is not None:
-        config["iterations"] = iterations
-    return config
+    return resolve_with_options("robot-adaptation", algo, sets, {
+        "batch.mode": ("--modes", mode), "env.compass_offset_deg": ("--offsets", offset),
+        "iterations": ("--iterations", iterations)})
 
 
 def bootstrap_ci(values: np.ndarray, level: float = 0.95) -> list[float]:
