@@ -65,7 +65,7 @@ def test_lockstep_with_a_mid_run_fault_and_rollbacks_is_the_offline_theta_sequen
     # A guard this jumpy rolls back at iterations 2 and 4 (offline, seed 0), the fault appears with batch 2:
     # the sim's schedule and the learner's rollbacks must give the offline run's θ file byte for byte.
     sets = SMALL + ["env.fault_at_iteration=2", "guard.window=1", "guard.long_window=1", "guard.z=0.01",
-                    "guard.max_rollbacks=50"]
+                    "guard.rollback_z=0.01", "guard.max_rollbacks=50"]
     out = tmp_path / "run"
     args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "5", "--out", str(out),
             "--domain-id", str(new_domain()), *[a for s in sets for a in ("--set", s)]]
