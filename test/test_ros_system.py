@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import GetParameters, SetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from sensor_msgs.msg import Imu, MagneticField
 from std_msgs.msg import Float64MultiArray
 
@@ -141,6 +141,71 @@ def test_controller_rejects_bad_theta_and_changes_nothing(controller):
         good = set_theta(node, spin_until, factory + 0.25).results[0]
         assert good.successful
         np.testing.assert_array_equal(get_theta(node, spin_until), factory + 0.25)
+
+
+def set_atomically(node, spin_until, params):
+    client = node.create_client(SetParametersAtomically, "/controller/set_parameters_atomically")
+    return call(node, spin_until, client, SetParametersAtomically.Request(parameters=params)).result
+
+
+def theta_param(values):
+    return Parameter(name="theta", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                                         double_array_value=list(map(float, values))))
+
+
+def sensor_rig(node, spin_until):
+    """Sensor publishers matched to the controller, and what it answers: {step: transition}."""
+    transitions = {}
+    node.create_subscription(Float64MultiArray, "transitions",
+                             lambda m: transitions.setdefault(int(m.data[0]), list(m.data)), HISTORY_QOS)
+    pubs = [node.create_publisher(t, n, STREAM_QOS) for t, n in
+            ((Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
+             (Vector3Stamped, "goal_compass"))]
+    assert spin_until(lambda: all(p.get_subscription_count() for p in pubs))
+    return pubs, transitions
+
+
+def acted_with(node, spin_until, pubs, transitions, step):
+    """(policy version, action) of the controller's answer to a synthetic observation at ``step``."""
+    obs = publish_sensors(node, pubs, step)
+    assert spin_until(lambda: step in transitions)
+    record = transitions[step]
+    return int(record[1]), np.asarray(record[-2:]), obs
+
+
+def test_rejected_atomic_request_changes_nothing_in_either_order(controller):
+    factory = load_factory_theta().ravel()
+    bad_step = Parameter(name="max_theta_step", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                     double_value=-1.0))
+    with probe_node(controller) as (node, spin_until):
+        pubs, transitions = sensor_rig(node, spin_until)
+        for order in ([theta_param(factory + 0.25), bad_step], [bad_step, theta_param(factory + 0.25)]):
+            result = set_atomically(node, spin_until, order)
+            assert not result.successful and "max_theta_step must be a float > 0" in result.reason
+        np.testing.assert_array_equal(get_theta(node, spin_until), factory)
+        version, action, obs = acted_with(node, spin_until, pubs, transitions, 1)
+        assert version == 0  # the rejected θ never took effect
+        np.testing.assert_array_equal(action, LinearPolicy(9, [-1, -1], [1, 1]).act(factory.reshape(2, 9), obs[None])[0])
+
+
+def test_second_update_before_a_step_is_bounded_against_the_pending_theta(controller):
+    factory = load_factory_theta().ravel()
+    policy = LinearPolicy(9, [-1, -1], [1, 1])
+    with probe_node(controller) as (node, spin_until):
+        pubs, transitions = sensor_rig(node, spin_until)
+        # max_theta_step 0.5: +0.8 is 0.4 from the pending +0.4 (allowed) but 0.8 from the applied θ
+        assert set_theta(node, spin_until, factory + 0.4).results[0].successful
+        assert set_theta(node, spin_until, factory + 0.8).results[0].successful
+        # +1.2 pending, then +0.65: 0.15 from the applied +0.8 but 0.55 from the pending +1.2, so refused
+        version, action, obs = acted_with(node, spin_until, pubs, transitions, 1)
+        assert version == 1
+        np.testing.assert_array_equal(action, policy.act((factory + 0.8).reshape(2, 9), obs[None])[0])
+        assert set_theta(node, spin_until, factory + 1.2).results[0].successful
+        refused = set_theta(node, spin_until, factory + 0.65).results[0]
+        assert not refused.successful and "exceeds max_theta_step" in refused.reason
+        version, action, obs = acted_with(node, spin_until, pubs, transitions, 2)
+        assert version == 2
+        np.testing.assert_array_equal(action, policy.act((factory + 1.2).reshape(2, 9), obs[None])[0])
 
 
 def publish_sensors(node, pubs, step, gyro_z=0.1):

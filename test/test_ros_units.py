@@ -29,6 +29,15 @@ def test_bad_theta_is_rejected_with_a_reason(values, message):
     assert theta is None and message in reason
 
 
+def test_step_bound_is_the_largest_single_entry_change():
+    one_entry = CURRENT.copy()
+    one_entry[1, 4] += 0.6  # the mean |Δ| is 0.033, far inside the bound; the max is not
+    theta, reason = validate_theta(one_entry.ravel().tolist(), CURRENT, max_step=0.5)
+    assert theta is None and "theta step 0.6 exceeds" in reason
+    one_entry[1, 4] = CURRENT[1, 4] - 0.5  # exactly at the bound: allowed
+    assert validate_theta(one_entry.ravel().tolist(), CURRENT, max_step=0.5)[1] == ""
+
+
 def test_inf_theta_is_rejected():
     values = CURRENT.ravel().tolist()
     values[5] = float("inf")

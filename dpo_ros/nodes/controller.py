@@ -54,6 +54,7 @@ class Controller(Node):
         self.theta, self.pending, self.version = initial, None, 0
         self.dt_ns = int(round(self.get_parameter("dt").value * 1e9))
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
 
         self.assembler = ObservationAssembler()
         self.create_subscription(Imu, "imu", self._on_imu, STREAM_QOS)
@@ -74,19 +75,29 @@ class Controller(Node):
 
     # -- θ updates --------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
+        """Validation only: ROS applies none of an atomic request if this rejects it, so nothing changes here."""
         for param in params:
             if param.name == "theta":
-                current = self.pending if self.pending is not None else self.theta
-                theta, reason = validate_theta(param.value, current, self.get_parameter("max_theta_step").value)
-                if theta is None:
+                _, reason = validate_theta(param.value, self._latest_theta(),
+                                           self.get_parameter("max_theta_step").value)
+                if reason:
                     self.get_logger().error(f"rejected theta update: {reason}")
                     return SetParametersResult(successful=False, reason=reason)
-                self.pending = theta
             elif param.name == "max_theta_step" and not (isinstance(param.value, float) and param.value > 0):
                 return SetParametersResult(successful=False, reason="max_theta_step must be a float > 0")
             elif param.name == "stale_timeout" and not (isinstance(param.value, float) and param.value > 0):
                 return SetParametersResult(successful=False, reason="stale_timeout must be a float > 0")
         return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params) -> None:
+        """The effect of a request every parameter of which was accepted: the new θ waits for the next step."""
+        for param in params:
+            if param.name == "theta":
+                self.pending, _ = validate_theta(param.value, self._latest_theta(), np.inf)
+
+    def _latest_theta(self) -> np.ndarray:
+        """A second update before the next step is bounded against the first one, not the θ in force."""
+        return self.pending if self.pending is not None else self.theta
 
     def _apply_pending(self) -> None:
         if self.pending is None:
