@@ -17,16 +17,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, MagneticField
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS, spin_main, stamp
-from dpo_ros.nodes.wire import MalformedMessage, decode_command, step_to_time
+from dpo_ros.nodes.wire import BASE_FRAME, MalformedMessage, decode_command, step_to_time
 from sim_bridge.world import World, WorldConfig
 
 MODES = ("lockstep", "realtime")
@@ -66,7 +65,7 @@ class SimBridge(Node):
         self.pub_compass = self.create_publisher(Vector3Stamped, "goal_compass", STREAM_QOS)
         self.pub_reward = self.create_publisher(Vector3Stamped, "reward", HISTORY_QOS)
         self.pub_clock = self.create_publisher(Clock, "/clock", STREAM_QOS)
-        self.create_subscription(Float64MultiArray, "cmd", self._on_command, STREAM_QOS)
+        self.create_subscription(TwistStamped, "cmd_vel", self._on_command, STREAM_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
 
         self.step = 0  # control steps since start; stamps are step · dt
@@ -103,9 +102,9 @@ class SimBridge(Node):
     def holding(self) -> bool:
         return self.mode == "lockstep" and 0 < self.episode_steps <= self.steps_in_episode
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
+    def _on_command(self, msg: TwistStamped) -> None:
         try:
-            step, action = decode_command(msg.data)
+            step, action = decode_command(msg, self.dt_ns)
         except MalformedMessage as err:
             self.rejected_commands += 1
             self.get_logger().error(f"rejected command: {err}; keeping {self.command.tolist()}")
@@ -154,18 +153,18 @@ class SimBridge(Node):
         t = stamp(sec, nanosec)
         readings = self.world.sensor_readings()
         imu = Imu()
-        imu.header.stamp, imu.header.frame_id = t, "robot"
+        imu.header.stamp, imu.header.frame_id = t, BASE_FRAME
         imu.orientation_covariance[0] = -1.0  # no orientation estimate
         imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = readings["accelerometer"]
         imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = readings["gyro"]
         mag = MagneticField()
-        mag.header.stamp, mag.header.frame_id = t, "robot"
+        mag.header.stamp, mag.header.frame_id = t, BASE_FRAME
         mag.magnetic_field.x, mag.magnetic_field.y, mag.magnetic_field.z = readings["magnetometer"]
         vel = Vector3Stamped()
-        vel.header.stamp, vel.header.frame_id = t, "robot"
+        vel.header.stamp, vel.header.frame_id = t, BASE_FRAME
         vel.vector.x, vel.vector.y, vel.vector.z = readings["velocimeter"]
         compass = Vector3Stamped()
-        compass.header.stamp, compass.header.frame_id = t, "robot"
+        compass.header.stamp, compass.header.frame_id = t, BASE_FRAME
         compass.vector.x, compass.vector.y = readings["compass"]
         # Sensors first: they are the controller's critical path in lockstep; reward and clock feed the learner.
         for pub, msg in ((self.pub_imu, imu), (self.pub_mag, mag), (self.pub_vel, vel), (self.pub_compass, compass)):

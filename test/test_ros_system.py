@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from sensor_msgs.msg import Imu, MagneticField
@@ -21,8 +21,10 @@ from dpo_ros.experiments.runner import run_seed
 from dpo_ros.experiments.setups import load_factory_theta
 from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS
 from dpo_ros.nodes.run_store import RunStore
+from dpo_ros.nodes.wire import decode_command, fill_command
 from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, stop
 
+DT_NS = 20_000_000
 SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1"]
 
 
@@ -230,8 +232,8 @@ def publish_sensors(node, pubs, step, gyro_z=0.1):
 def test_controller_stops_on_nan_sensor_data_and_resumes(controller):
     with probe_node(controller) as (node, spin_until):
         commands, transitions = {}, {}
-        node.create_subscription(Float64MultiArray, "cmd", lambda m: commands.setdefault(int(m.data[0]), m.data[1:]),
-                                 STREAM_QOS)
+        node.create_subscription(TwistStamped, "cmd_vel", lambda m: commands.setdefault(
+            decode_command(m, DT_NS)[0], decode_command(m, DT_NS)[1]), STREAM_QOS)
         node.create_subscription(Float64MultiArray, "transitions",
                                  lambda m: transitions.setdefault(int(m.data[0]), list(m.data)), HISTORY_QOS)
         pubs = [node.create_publisher(t, n, STREAM_QOS) for t, n in
@@ -248,6 +250,10 @@ def test_controller_stops_on_nan_sensor_data_and_resumes(controller):
         assert 5 not in transitions  # a safety stop is not a policy action
 
 
+def command(step, forward, turn):
+    return fill_command(TwistStamped(), step, [forward, turn], DT_NS)
+
+
 def test_sim_bridge_rejects_malformed_commands_and_clips_out_of_range(tmp_path):
     domain, log = new_domain(), tmp_path / "sim.log"
     proc = start("sim_bridge.node", {"seed": 0, "mode": "lockstep"}, domain, log)
@@ -256,18 +262,20 @@ def test_sim_bridge_rejects_malformed_commands_and_clips_out_of_range(tmp_path):
             rewards = {}
             node.create_subscription(Vector3Stamped, "reward",
                                      lambda m: rewards.setdefault(m.header.stamp.nanosec // 20_000_000, m), HISTORY_QOS)
-            cmd = node.create_publisher(Float64MultiArray, "cmd", STREAM_QOS)
+            cmd = node.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
             assert spin_until(lambda: 0 in rewards and cmd.get_subscription_count() > 0)
-            for bad in ([0.0, 0.5], [0.0, float("nan"), 0.0], [0.0, 0.1, float("inf")], [0.5, 0.1, 0.1]):
-                cmd.publish(Float64MultiArray(data=bad))
+            off_grid, odom, sideways = command(0, 0.1, 0.1), command(0, 0.1, 0.1), command(0, 0.1, 0.1)
+            off_grid.header.stamp.nanosec, odom.header.frame_id, sideways.twist.linear.y = 5, "odom", 0.3
+            for bad in (command(0, float("nan"), 0.0), command(0, 0.1, float("inf")), off_grid, odom, sideways):
+                cmd.publish(bad)
             assert not spin_until(lambda: 1 in rewards, timeout=1.5)  # nothing advanced
-            cmd.publish(Float64MultiArray(data=[0.0, 3.0, -0.5]))  # forward out of range: clipped, applied
+            cmd.publish(command(0, 3.0, -0.5))  # forward out of range: clipped, applied
             assert spin_until(lambda: 1 in rewards)
     finally:
         stop(proc)
     text = log.read_text()
-    assert text.count("rejected command") == 4
-    assert "must have 3 values" in text and "NaN or Inf" in text and "whole number" in text
+    assert text.count("rejected command") == 5
+    assert "NaN or Inf" in text and "control-step grid" in text and "frame_id" in text and "linear.y" in text
     assert "clipped to [1.0, -0.5]" in text
 
 
@@ -282,14 +290,14 @@ def test_compass_fault_can_be_injected_at_run_time(tmp_path):
             node.create_subscription(Vector3Stamped, "goal_compass",
                                      lambda m: compass.setdefault(m.header.stamp.nanosec // 20_000_000,
                                                                   (m.vector.x, m.vector.y)), STREAM_QOS)
-            cmd = node.create_publisher(Float64MultiArray, "cmd", STREAM_QOS)
+            cmd = node.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
             assert spin_until(lambda: 0 in compass and cmd.get_subscription_count() > 0)
             client = node.create_client(SetParameters, "/sim_bridge/set_parameters")
             value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=35.0)
             result = call(node, spin_until, client,
                           SetParameters.Request(parameters=[Parameter(name="compass_offset_deg", value=value)]))
             assert result.results[0].successful
-            cmd.publish(Float64MultiArray(data=[0.0, 0.5, 0.2]))
+            cmd.publish(command(0, 0.5, 0.2))
             assert spin_until(lambda: 1 in compass)
     finally:
         stop(proc)

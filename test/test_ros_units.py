@@ -1,4 +1,6 @@
 """Pure parts of the ROS nodes: wire formats, θ validation, stamp matching, episode assembly, run store."""
+import re
+
 import numpy as np
 import pytest
 
@@ -6,8 +8,8 @@ from dpo_ros.nodes.episode_assembly import assemble, rollout_arrays
 from dpo_ros.nodes.observation_assembler import ObservationAssembler, observation_or_none
 from dpo_ros.nodes.run_store import RunStore
 from dpo_ros.nodes.theta_validation import validate_theta
-from dpo_ros.nodes.wire import (MalformedMessage, decode_command, decode_transition, encode_command,
-                                encode_transition, step_to_time, time_to_step)
+from dpo_ros.nodes.wire import (MalformedMessage, decode_command, decode_transition, encode_transition,
+                                fill_command, step_to_time, time_to_step)
 from sim_bridge.world import World, observation_from_sensors
 
 CURRENT = np.arange(18, dtype=float).reshape(2, 9)
@@ -44,12 +46,40 @@ def test_inf_theta_is_rejected():
     assert validate_theta(values, CURRENT, 10.0)[0] is None
 
 
-def test_command_round_trip_and_malformed_commands():
-    step, action = decode_command(encode_command(41, np.array([0.25, -1.0])))
+def twist(step_ns=41 * 20_000_000, frame="base_link", **fields):
+    from geometry_msgs.msg import TwistStamped
+
+    msg = TwistStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(step_ns, 10**9)
+    msg.header.frame_id = frame
+    for name, value in fields.items():
+        part, axis = name.split("_")
+        setattr(getattr(msg.twist, part), axis, value)
+    return msg
+
+
+def test_command_is_a_twist_stamped_at_its_step_in_the_base_frame():
+    msg = fill_command(twist(0), 41, np.array([0.25, -1.0]), 20_000_000)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 820_000_000)
+    assert msg.header.frame_id == "base_link"
+    assert (msg.twist.linear.x, msg.twist.angular.z) == (0.25, -1.0)
+    assert (msg.twist.linear.y, msg.twist.linear.z, msg.twist.angular.x, msg.twist.angular.y) == (0, 0, 0, 0)
+    step, action = decode_command(msg, 20_000_000)
     assert step == 41 and action.tolist() == [0.25, -1.0]
-    for bad in ([1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [1.0, float("nan"), 0.0], [1.5, 0.0, 0.0], [-1.0, 0.0, 0.0]):
-        with pytest.raises(MalformedMessage):
-            decode_command(bad)
+
+
+@pytest.mark.parametrize("msg, message", [
+    (twist(frame="odom"), "frame_id must be 'base_link'"),
+    (twist(step_ns=41 * 20_000_000 + 1), "not on the control-step grid"),
+    (twist(step_ns=-20_000_000), "step >= 0"),
+    (twist(linear_x=float("nan")), "NaN or Inf"),
+    (twist(angular_z=float("inf")), "NaN or Inf"),
+    (twist(linear_y=0.1), "linear.y/z and angular.x/y must be 0"),
+    (twist(angular_x=-0.2), "linear.y/z and angular.x/y must be 0"),
+])
+def test_malformed_commands_are_refused_with_a_reason(msg, message):
+    with pytest.raises(MalformedMessage, match=re.escape(message)):
+        decode_command(msg, 20_000_000)
 
 
 def test_transition_round_trip_is_exact():

@@ -6,7 +6,7 @@
 
 The driver starts a *server* and a *client* as two separate OS processes and checks:
 pub/sub echo of sensor_msgs/Imu, sensor_msgs/MagneticField, geometry_msgs/Vector3Stamped,
-std_msgs/Float64MultiArray; a std_srvs/Trigger service; a DOUBLE_ARRAY parameter changed
+geometry_msgs/TwistStamped (cmd_vel), std_msgs/Float64MultiArray; a std_srvs/Trigger service; a DOUBLE_ARRAY parameter changed
 through rcl_interfaces/srv/SetParameters and SetParametersAtomically, with the server's
 on-set-parameters callback rejecting bad values (reason checked at the caller); a
 transient-local (latched) publisher seen by a late subscriber; use_sim_time driven by
@@ -47,7 +47,7 @@ def run_server(env_json: str) -> int:
     from rclpy.parameter import Parameter
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rcl_interfaces.msg import SetParametersResult
-    from geometry_msgs.msg import Vector3Stamped
+    from geometry_msgs.msg import TwistStamped, Vector3Stamped
     from sensor_msgs.msg import Imu, MagneticField
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
@@ -65,7 +65,7 @@ def run_server(env_json: str) -> int:
             self.add_on_set_parameters_callback(self._on_set)
             self._echo_pubs = {}
             for name, typ in (("imu", Imu), ("mag", MagneticField),
-                              ("vec", Vector3Stamped), ("arr", Float64MultiArray)):
+                              ("vec", Vector3Stamped), ("twist", TwistStamped), ("arr", Float64MultiArray)):
                 pub = self.create_publisher(typ, f"b2a/{name}", 10)
                 self._echo_pubs[name] = pub
                 self.create_subscription(typ, f"a2b/{name}", pub.publish, 10)
@@ -136,7 +136,7 @@ def run_client(env_json: str, domain_id: int, expect_isolated: bool) -> int:
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.utilities import get_rmw_implementation_identifier
     from builtin_interfaces.msg import Time
-    from geometry_msgs.msg import Vector3Stamped
+    from geometry_msgs.msg import TwistStamped, Vector3Stamped
     from rcl_interfaces.msg import ParameterType
     from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
     from rosgraph_msgs.msg import Clock
@@ -214,11 +214,17 @@ def run_client(env_json: str, domain_id: int, expect_isolated: bool) -> int:
         m.vector.x, m.vector.y, m.vector.z = float(i), -1.5, 3.25
         return m
 
+    def mk_twist(i):
+        m = TwistStamped(); m.header.frame_id = "base_link"; m.header.stamp = Time(sec=i, nanosec=20_000_000)
+        m.twist.linear.x, m.twist.angular.z = 0.125 * i, -1.0
+        return m
+
     def mk_arr(i):
         return Float64MultiArray(data=[float(i), 1.0e300, -0.0, 3.14159])
 
     for name, typ, mk in (("imu", Imu, mk_imu), ("mag", MagneticField, mk_mag),
-                          ("vec", Vector3Stamped, mk_vec), ("arr", Float64MultiArray, mk_arr)):
+                          ("vec", Vector3Stamped, mk_vec), ("twist", TwistStamped, mk_twist),
+                          ("arr", Float64MultiArray, mk_arr)):
         inbox = []
         pub = node.create_publisher(typ, f"/a2b/{name}", 10)
         node.create_subscription(typ, f"/b2a/{name}", inbox.append, 10)

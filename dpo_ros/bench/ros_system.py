@@ -55,9 +55,8 @@ def realtime_latency(domain_id: int, seconds: float = 10.0) -> dict:
 def _probe_latency(domain_id: int, seconds: float) -> dict:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     import rclpy
-    from geometry_msgs.msg import Vector3Stamped
+    from geometry_msgs.msg import TwistStamped, Vector3Stamped
     from rclpy.executors import SingleThreadedExecutor
-    from std_msgs.msg import Float64MultiArray
 
     from dpo_ros.nodes.ros_common import STREAM_QOS
 
@@ -66,16 +65,19 @@ def _probe_latency(domain_id: int, seconds: float) -> dict:
     node = rclpy.create_node("latency_probe", context=context)
     seen, latency = {}, []
 
+    def stamp_step(msg) -> int:
+        return (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) // 20_000_000
+
     def on_sensor(msg):
-        seen[(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) // 20_000_000] = time.perf_counter()
+        seen[stamp_step(msg)] = time.perf_counter()
 
     def on_command(msg):
-        step = int(msg.data[0])
+        step = stamp_step(msg)
         if step in seen:
             latency.append(time.perf_counter() - seen.pop(step))
 
     node.create_subscription(Vector3Stamped, "goal_compass", on_sensor, STREAM_QOS)
-    node.create_subscription(Float64MultiArray, "cmd", on_command, STREAM_QOS)
+    node.create_subscription(TwistStamped, "cmd_vel", on_command, STREAM_QOS)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     start = time.monotonic()

@@ -21,7 +21,7 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from std_msgs.msg import Float64MultiArray
 
 from ..core import LinearPolicy
@@ -29,7 +29,7 @@ from ..experiments.setups import load_factory_theta
 from .observation_assembler import ObservationAssembler, observation_or_none
 from .ros_common import HISTORY_QOS, LATCHED_QOS, STREAM_QOS, as_vector, spin_main, stamp_ns
 from .theta_validation import validate_theta
-from .wire import encode_command, encode_policy_update, encode_transition
+from .wire import encode_policy_update, encode_transition, fill_command
 
 ROWS, COLS = 2, 9
 
@@ -61,7 +61,7 @@ class Controller(Node):
         self.create_subscription(MagneticField, "magnetic_field", self._on_mag, STREAM_QOS)
         self.create_subscription(Vector3Stamped, "velocity", self._on_velocity, STREAM_QOS)
         self.create_subscription(Vector3Stamped, "goal_compass", self._on_compass, STREAM_QOS)
-        self.pub_cmd = self.create_publisher(Float64MultiArray, "cmd", STREAM_QOS)
+        self.pub_cmd = self.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
         self.pub_transition = self.create_publisher(Float64MultiArray, "transitions", HISTORY_QOS)
         self.pub_update = self.create_publisher(Float64MultiArray, "policy_updates", LATCHED_QOS)
         self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
@@ -137,7 +137,7 @@ class Controller(Node):
             self.get_logger().info(f"valid sensor data again at step {step}: policy resumes")
         self._apply_pending()
         action = self.policy.act(self.theta, observation[None, :])[0]
-        self.pub_cmd.publish(Float64MultiArray(data=encode_command(step, action)))
+        self.pub_cmd.publish(fill_command(TwistStamped(), step, action, self.dt_ns))
         self.pub_transition.publish(Float64MultiArray(data=encode_transition(step, self.version, observation, action)))
 
     # -- safety -----------------------------------------------------------
@@ -146,7 +146,7 @@ class Controller(Node):
         if not self.stopped:
             self.get_logger().warn(f"{why}; commanding zero until valid data returns")
         self.stopped = True
-        self.pub_cmd.publish(Float64MultiArray(data=encode_command(step, np.zeros(ROWS))))
+        self.pub_cmd.publish(fill_command(TwistStamped(), step, np.zeros(ROWS), self.dt_ns))
 
     def _watchdog(self) -> None:
         idle = time.monotonic() - self.last_data

@@ -9,25 +9,25 @@ Topics (all stamped with the sim time of the control step they describe):
 | ``velocity`` | geometry_msgs/Vector3Stamped | velocimeter |
 | ``goal_compass`` | geometry_msgs/Vector3Stamped | x, y = cos, sin of the measured goal bearing (fault included), z = 0 |
 | ``reward`` | geometry_msgs/Vector3Stamped | x = reward of the step that ended at the stamp, y = episode, z = steps done in the episode (0 at its start) |
-| ``cmd`` | std_msgs/Float64MultiArray | [step, forward, turn]: the control step answered, then the actuator controls |
+| ``cmd_vel`` | geometry_msgs/TwistStamped | twist.linear.x = forward, twist.angular.z = turn (actuator controls in [−1, 1]); header.stamp = the control step answered, header.frame_id = ``base_link``; the other four twist components are 0 |
 | ``transitions`` | std_msgs/Float64MultiArray | [step, policy version, 9 observations, 2 actions] of every policy action |
 | ``policy_updates`` | std_msgs/Float64MultiArray (latched) | [version, θ row-major] of every accepted θ |
 
 A control step k has sim time k · dt; the step index is sent as a float64,
 which is exact for every index a run can reach (< 2⁵³). Standard messages only
-(common_interfaces): Vector3Stamped is the closest stamped vector for the
-reward/episode signal; Float64MultiArray keeps the command and transition
-layouts explicit and length-checked.
+(common_interfaces): TwistStamped is what every ROS 2 mobile base takes, and its
+stamp names the observation a command answers (lockstep needs that);
+Vector3Stamped is the closest stamped vector for the reward/episode signal;
+Float64MultiArray keeps the transition layout explicit and length-checked.
+Every stamped message is in the robot's base frame ``base_link``.
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
 OBS_DIM, ACT_DIM = 9, 2
-COMMAND_LENGTH = 1 + ACT_DIM
 TRANSITION_LENGTH = 2 + OBS_DIM + ACT_DIM
+BASE_FRAME = "base_link"
 
 
 class MalformedMessage(ValueError):
@@ -47,21 +47,34 @@ def time_to_step(sec: int, nanosec: int, dt_ns: int) -> int:
     return step
 
 
-def encode_command(step: int, action: np.ndarray) -> list[float]:
-    return [float(step), *map(float, action)]
+def fill_command(msg, step: int, action: np.ndarray, dt_ns: int):
+    """Write [forward, turn] for control step ``step`` into a geometry_msgs/TwistStamped and return it."""
+    msg.header.stamp.sec, msg.header.stamp.nanosec = step_to_time(step, dt_ns)
+    msg.header.frame_id = BASE_FRAME
+    msg.twist.linear.x, msg.twist.angular.z = float(action[0]), float(action[1])
+    return msg
 
 
-def decode_command(data) -> tuple[int, np.ndarray]:
-    """(step, action) of a command; wrong length, a non-integer step or NaN/Inf raise MalformedMessage."""
-    values = np.asarray(list(data), dtype=np.float64)
-    if values.shape != (COMMAND_LENGTH,):
-        raise MalformedMessage(f"command must have {COMMAND_LENGTH} values [step, forward, turn], got {len(values)}")
+def decode_command(msg, dt_ns: int) -> tuple[int, np.ndarray]:
+    """(step, [forward, turn]) of a TwistStamped command; anything the robot cannot execute raises MalformedMessage.
+
+    The stamp must be a control step (≥ 0, on the dt grid), the frame ``base_link``, every component finite,
+    and the four the robot has no actuator for (linear.y/z, angular.x/y) zero.
+    """
+    stamp, twist = msg.header.stamp, msg.twist
+    if msg.header.frame_id != BASE_FRAME:
+        raise MalformedMessage(f"command frame_id must be {BASE_FRAME!r}, got {msg.header.frame_id!r}")
+    step = time_to_step(stamp.sec, stamp.nanosec, dt_ns)
+    if step < 0:
+        raise MalformedMessage(f"command stamp must be a control step >= 0, got step {step}")
+    values = np.array([twist.linear.x, twist.angular.z, twist.linear.y, twist.linear.z, twist.angular.x,
+                       twist.angular.y], dtype=np.float64)
     if not np.all(np.isfinite(values)):
-        raise MalformedMessage(f"command contains NaN or Inf: {values.tolist()}")
-    step = values[0]
-    if step < 0 or step != math.floor(step):
-        raise MalformedMessage(f"command step must be a whole number >= 0, got {step}")
-    return int(step), values[1:]
+        raise MalformedMessage(f"command contains NaN or Inf: {values[:2].tolist()}")
+    if np.any(values[2:] != 0.0):
+        raise MalformedMessage("command moves only forward (linear.x) and turns (angular.z); linear.y/z and "
+                               f"angular.x/y must be 0, got {values[2:].tolist()}")
+    return step, values[:2]
 
 
 def encode_transition(step: int, version: int, observation: np.ndarray, action: np.ndarray) -> list[float]:
