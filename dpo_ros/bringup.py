@@ -1,10 +1,16 @@
-"""``python -m dpo_ros.bringup robot-adaptation``: the three ROS nodes as processes, no launch system.
+"""``python -m dpo_ros.bringup robot-adaptation``: the ROS nodes as processes, no launch system.
 
-Starts ``sim_bridge``, ``controller`` and ``learner`` with the parameters of
-the resolved task config, relays the learner's progress (one line per
-iteration), stops everything cleanly on completion or Ctrl-C, and leaves the
-run directory with summary.json, audit.json, figure.png and the node logs.
-Running it again on an unfinished run directory resumes that run.
+Starts the nodes with the parameters of the resolved task config, in the
+order of ``node_commands``; a managed (lifecycle) node is configured and
+activated, as nav2's lifecycle manager does, before the nodes after it start
+(the controller is active before the simulator publishes its first
+observation, so lockstep stays exact). It relays the learner's progress (one
+line per iteration), takes the managed nodes down through their states and
+stops the others on completion, Ctrl-C or a node's failure, and leaves the run
+directory with summary.json, audit.json, figure.png and the node logs.
+Running it again on an unfinished run directory resumes that run. Its nodes
+end with it however it ends (parent-death signal), and it refuses to start
+on a domain where nodes of the same names already run.
 """
 from __future__ import annotations
 
@@ -14,13 +20,20 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 from .experiments.agents import DPO_VARIANTS
 from .experiments.config import ConfigError, resolve_config
 from .experiments.setups import robot_theta0
+from .lifecycle_manager import TransitionFailed, bring_down, bring_up
+from .nodes.ros_common import LAUNCHER_ENV
 from .nodes.run_store import RunStore
+from .ros_client import NodeMissing, session
+
+MANAGED = ("controller",)  # lifecycle nodes, brought up in start order and down in reverse
+DISCOVERY_S = 2.0  # how long to look for nodes of the same names before starting any
 
 WORLD_KEYS = ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
               "compass_offset_deg")
@@ -41,11 +54,11 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
     world = [arg for key in WORLD_KEYS for arg in ("-p", f"{key}:={json.dumps(config['env'][key])}")]
     theta = robot_theta0(config["policy"]["theta0"]).ravel().tolist()
     dt = 0.002 * config["env"]["frame_skip"]
-    return {
-        "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
-                            "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}", *world],
+    return {  # start order
         "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true",
                             "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}"],
+        "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
+                            "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}", *world],
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true",
                          "-p", f"run_dir:={run_dir}"],
     }
@@ -54,6 +67,7 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
 def ros_environment(domain_id: int) -> dict:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env[LAUNCHER_ENV] = str(os.getpid())
     return env
 
 
@@ -68,6 +82,60 @@ def stop(processes: dict, timeout: float = 10.0) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+def launch(name: str, command: list[str], env: dict, logs: Path) -> subprocess.Popen:
+    """A node process in its own session: Ctrl-C reaches bringup only, which takes the nodes down in order."""
+    log = open(logs / f"{name}.log", "ab")
+    stdout = subprocess.PIPE if name == "learner" else log
+    return subprocess.Popen(command, env=env, stdout=stdout, stderr=log, start_new_session=True,
+                            text=name == "learner")
+
+
+def relay(proc: subprocess.Popen, log_path: Path) -> threading.Thread:
+    """Print the learner's progress lines and keep them in its log."""
+    def copy() -> None:
+        with open(log_path, "a") as log:
+            for line in proc.stdout:
+                print(line, end="", flush=True)
+                log.write(line)
+    thread = threading.Thread(target=copy, daemon=True)
+    thread.start()
+    return thread
+
+
+def failure_reason(log_path: Path) -> str:
+    """The last fatal (else error) line a node logged: what it was waiting for, what it refused."""
+    lines = log_path.read_text(errors="replace").splitlines() if log_path.exists() else []
+    for level in ("[FATAL]", "[ERROR]"):
+        found = [line for line in lines if level in line]
+        if found:
+            return found[-1]
+    return lines[-1] if lines else "(empty log)"
+
+
+def supervise(processes: dict, logs: Path) -> int:
+    """Wait for the learner to finish; a node that ends before it ends the run with its reason."""
+    relaying = relay(processes["learner"], logs / "learner.log")
+    while processes["learner"].poll() is None:
+        for name, proc in processes.items():
+            if name != "learner" and proc.poll() is not None:
+                print(f"error: {name} exited with {proc.returncode}: {failure_reason(logs / (name + '.log'))}",
+                      file=sys.stderr, flush=True)
+                return proc.returncode or 1
+        time.sleep(0.2)
+    relaying.join(5.0)
+    return processes["learner"].returncode
+
+
+def take_down(manager, processes: dict) -> None:
+    """Managed nodes through deactivate → cleanup → shutdown (the ones still running), then the rest by SIGINT."""
+    running = [f"/{name}" for name in MANAGED if name in processes and processes[name].poll() is None]
+    try:
+        bring_down(manager, running)
+    except (TransitionFailed, NodeMissing) as err:
+        print(f"warning: {err}; stopping the nodes by signal", file=sys.stderr, flush=True)
+    stop(processes)
 
 
 def run(args) -> int:
@@ -87,31 +155,30 @@ def run(args) -> int:
     logs.mkdir(exist_ok=True)
     env = ros_environment(args.domain_id)
     commands = node_commands(config, out, args.mode, args.realtime_factor)
-    print(f"robot-adaptation over ROS 2 ({args.mode}, {config['batch']['mode']}), seed {config['seed']}, "
-          f"{config['iterations']} iterations, domain {args.domain_id} -> {out}", flush=True)
-    processes = {}
-    started = time.monotonic()
-    try:
-        for name in ("sim_bridge", "controller"):
-            with open(logs / f"{name}.log", "ab") as log:
-                processes[name] = subprocess.Popen(commands[name], env=env, stdout=log, stderr=subprocess.STDOUT)
-        learner_log = open(logs / "learner.log", "ab")
-        processes["learner"] = subprocess.Popen(commands["learner"], env=env, stdout=subprocess.PIPE,
-                                                stderr=learner_log, text=True)
-        for line in processes["learner"].stdout:
-            print(line, end="", flush=True)
-            learner_log.write(line.encode())
-        code = processes["learner"].wait()
-        for name in ("sim_bridge", "controller"):
-            if processes[name].poll() is not None:
-                print(f"error: {name} exited early with {processes[name].returncode}; see {logs / (name + '.log')}",
-                      file=sys.stderr)
-                code = code or 1
-    except KeyboardInterrupt:
-        print("\ninterrupted: stopping the nodes; run again with the same --out to resume", flush=True)
-        code = 130
-    finally:
-        stop(processes)
+    with session(args.domain_id, "bringup") as manager:
+        clash = sorted(manager.node_names(DISCOVERY_S) & {f"/{name}" for name in commands})
+        if clash:
+            print(f"error: ROS domain {args.domain_id} already has nodes named {', '.join(clash)}; stop them or pick "
+                  "another --domain-id", file=sys.stderr, flush=True)
+            return 2
+        print(f"robot-adaptation over ROS 2 ({args.mode}, {config['batch']['mode']}), seed {config['seed']}, "
+              f"{config['iterations']} iterations, domain {args.domain_id} -> {out}", flush=True)
+        processes = {}
+        started = time.monotonic()
+        try:
+            for name, command in commands.items():
+                processes[name] = launch(name, command, env, logs)
+                if name in MANAGED:
+                    bring_up(manager, [f"/{name}"], timeout=30.0)
+            code = supervise(processes, logs)
+        except KeyboardInterrupt:
+            print("\ninterrupted: stopping the nodes; run again with the same --out to resume", flush=True)
+            code = 130
+        except (TransitionFailed, NodeMissing) as err:
+            print(f"error: {err}", file=sys.stderr, flush=True)
+            code = 1
+        finally:
+            take_down(manager, processes)
     if code == 0 and (out / "summary.json").exists():
         return _report(out, time.monotonic() - started)
     return code

@@ -5,9 +5,11 @@ import itertools
 import os
 import subprocess
 import sys
-import time
 from contextlib import contextmanager
 from pathlib import Path
+
+from dpo_ros.lifecycle_manager import bring_up
+from dpo_ros.ros_client import session
 
 ROOT = Path(__file__).resolve().parents[1]
 _domains = itertools.count()
@@ -47,29 +49,8 @@ def stop(*procs) -> None:
 @contextmanager
 def probe_node(domain: int, name: str = "test_probe"):
     """An rclpy node in a private context on ``domain``; yields (node, spin_until)."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node(name, context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-
-    def spin_until(predicate, timeout: float = 20.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            executor.spin_once(timeout_sec=0.05)
-        return predicate()
-
-    try:
-        yield node, spin_until
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+    with session(domain, name) as probe:
+        yield probe.node, probe.spin_until
 
 
 def call(node, spin_until, client, request, timeout: float = 20.0):
@@ -77,3 +58,11 @@ def call(node, spin_until, client, request, timeout: float = 20.0):
     future = client.call_async(request)
     assert spin_until(future.done, timeout), f"no answer from {client.srv_name}"
     return future.result()
+
+
+def start_active_controller(params: dict, domain: int, log: Path) -> subprocess.Popen:
+    """The controller process, configured and activated as bringup does."""
+    proc = start("dpo_ros.nodes.controller", params, domain, log)
+    with session(domain, "test_lifecycle_manager") as manager:
+        bring_up(manager, ["/controller"], timeout=30.0)
+    return proc

@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ from dpo_ros.experiments.setups import load_factory_theta
 from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS
 from dpo_ros.nodes.run_store import RunStore
 from dpo_ros.nodes.wire import decode_command, fill_command
-from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, stop
+from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, start_active_controller, stop
 
 DT_NS = 20_000_000
 SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1"]
@@ -120,7 +121,7 @@ def get_theta(node, spin_until):
 @pytest.fixture
 def controller(tmp_path):
     domain = new_domain()
-    proc = start("dpo_ros.nodes.controller", {"max_theta_step": 0.5}, domain, tmp_path / "controller.log")
+    proc = start_active_controller({"max_theta_step": 0.5}, domain, tmp_path / "controller.log")
     yield domain
     stop(proc)
 
@@ -254,6 +255,42 @@ def command(step, forward, turn):
     return fill_command(TwistStamped(), step, [forward, turn], DT_NS)
 
 
+def test_controller_lifecycle_holds_when_inactive_and_drives_when_active(tmp_path):
+    from lifecycle_msgs.msg import Transition
+
+    from dpo_ros.lifecycle_manager import bring_down, change_state, get_state
+    from dpo_ros.ros_client import session
+
+    domain = new_domain()
+    proc = start("dpo_ros.nodes.controller", {}, domain, tmp_path / "controller.log")
+    try:
+        with session(domain, "test_probe") as probe:
+            node, spin_until = probe.node, probe.spin_until
+            assert get_state(probe, "/controller", timeout=30.0) == "unconfigured"
+            change_state(probe, "/controller", Transition.TRANSITION_CONFIGURE)
+            assert get_state(probe, "/controller") == "inactive"
+            commands = {}
+            node.create_subscription(TwistStamped, "cmd_vel", lambda m: commands.__setitem__(
+                *decode_command(m, DT_NS)), STREAM_QOS)
+            pubs, transitions = sensor_rig(node, spin_until)
+            publish_sensors(node, pubs, 1)
+            assert spin_until(lambda: 1 in commands)
+            assert commands[1].tolist() == [0.0, 0.0] and not transitions  # hold: zero, not a policy action
+            change_state(probe, "/controller", Transition.TRANSITION_ACTIVATE)
+            assert get_state(probe, "/controller") == "active"
+            version, action, obs = acted_with(node, spin_until, pubs, transitions, 2)
+            expected = LinearPolicy(9, [-1, -1], [1, 1]).act(load_factory_theta(), obs[None])[0]
+            assert version == 0 and np.array_equal(action, expected) and np.array_equal(commands[2], expected)
+            change_state(probe, "/controller", Transition.TRANSITION_DEACTIVATE)
+            publish_sensors(node, pubs, 3)
+            assert spin_until(lambda: 3 in commands)
+            assert commands[3].tolist() == [0.0, 0.0] and 3 not in transitions
+            bring_down(probe, ["/controller"])
+        assert proc.wait(20) == 0  # finalized: the process ends by itself, cleanly
+    finally:
+        stop(proc)
+
+
 def test_sim_bridge_rejects_malformed_commands_and_clips_out_of_range(tmp_path):
     domain, log = new_domain(), tmp_path / "sim.log"
     proc = start("sim_bridge.node", {"seed": 0, "mode": "lockstep"}, domain, log)
@@ -307,3 +344,56 @@ def test_compass_fault_can_be_injected_at_run_time(tmp_path):
     world.compass_offset_deg = 35.0
     world.step([0.5, 0.2])
     assert compass[1] == tuple(world.sensor_readings()["compass"])  # the same fault, bit for bit
+
+
+def children_of(pid):
+    """Process ids whose parent is ``pid`` (from /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def alive(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_bringup_killed_with_sigkill_leaves_no_node_behind(tmp_path):
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "50", "--out",
+            str(tmp_path / "run"), "--domain-id", str(new_domain()), *[a for s in SMALL for a in ("--set", s)]]
+    bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    try:
+        for line in bringup.stdout:
+            if line.startswith("iter    1/"):
+                break  # every node is up and the run is under way
+        nodes = children_of(bringup.pid)
+        assert len(nodes) >= 3, nodes
+        bringup.kill()
+        bringup.wait()
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and any(alive(pid) for pid in nodes):
+            time.sleep(0.2)
+        assert not [pid for pid in nodes if alive(pid)]
+    finally:
+        bringup.kill()
+
+
+def test_bringup_refuses_a_domain_with_nodes_of_the_same_names(tmp_path):
+    domain = new_domain()
+    squatter = start("dpo_ros.nodes.controller", {}, domain, tmp_path / "other.log")
+    try:
+        args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "1", "--out",
+                str(tmp_path / "run"), "--domain-id", str(domain)]
+        done = subprocess.run(args, capture_output=True, text=True, timeout=120, cwd=ROOT)
+        assert done.returncode == 2 and "already has nodes named /controller" in done.stderr, done.stderr
+        assert squatter.poll() is None  # the other run's node is left alone
+    finally:
+        stop(squatter)

@@ -1,5 +1,11 @@
 """The ``controller`` node: a = clip(θ s) on every assembled observation, θ changed only through validated parameters.
 
+A managed (lifecycle) node with the standard ``~/change_state`` and
+``~/get_state`` services. Unconfigured: no topics. Inactive (configured):
+it answers every observation with a zero command (hold), which is not a
+policy action and is not published as a transition. Active: the policy.
+Shutting down ends the process.
+
 θ is the DOUBLE_ARRAY parameter ``theta`` (row-major ``theta_rows`` ×
 ``theta_cols``). Every update is checked by an on-set-parameters callback —
 length, finite values, a per-update step bound ``max_theta_step`` — and a
@@ -19,7 +25,7 @@ import time
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Imu, MagneticField
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from std_msgs.msg import Float64MultiArray
@@ -34,7 +40,7 @@ from .wire import encode_policy_update, encode_transition, fill_command
 ROWS, COLS = 2, 9
 
 
-class Controller(Node):
+class Controller(LifecycleNode):
     def __init__(self) -> None:
         super().__init__("controller")
         self.declare_parameter("theta_rows", ROWS, ParameterDescriptor(read_only=True, description="actions"))
@@ -56,22 +62,60 @@ class Controller(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
+        self.active = False
+        self.configured = False
+        self.safety_stops = 0
+        self.finished = False  # spin_main's loop ends after the shutdown transition
+        self.get_logger().info(f"policy version 0, |θ|max {np.abs(self.theta).max():.3g}; unconfigured")
+
+    # -- lifecycle --------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.assembler = ObservationAssembler()
-        self.create_subscription(Imu, "imu", self._on_imu, STREAM_QOS)
-        self.create_subscription(MagneticField, "magnetic_field", self._on_mag, STREAM_QOS)
-        self.create_subscription(Vector3Stamped, "velocity", self._on_velocity, STREAM_QOS)
-        self.create_subscription(Vector3Stamped, "goal_compass", self._on_compass, STREAM_QOS)
+        self.subscriptions_ = [
+            self.create_subscription(Imu, "imu", self._on_imu, STREAM_QOS),
+            self.create_subscription(MagneticField, "magnetic_field", self._on_mag, STREAM_QOS),
+            self.create_subscription(Vector3Stamped, "velocity", self._on_velocity, STREAM_QOS),
+            self.create_subscription(Vector3Stamped, "goal_compass", self._on_compass, STREAM_QOS)]
         self.pub_cmd = self.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
         self.pub_transition = self.create_publisher(Float64MultiArray, "transitions", HISTORY_QOS)
         self.pub_update = self.create_publisher(Float64MultiArray, "policy_updates", LATCHED_QOS)
         self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
         self.last_data = time.monotonic()
         self.last_step = None  # no observation yet: nothing to stop
-
         self.stopped = False  # commanding zero because of stale or invalid data
-        self.safety_stops = 0
-        self.create_timer(0.05, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"policy version 0, |θ|max {np.abs(self.theta).max():.3g}")
+        self.watchdog = self.create_timer(0.05, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.configured = True
+        self.get_logger().info("configured: inactive, holding (commanding zero)")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = True
+        self.get_logger().info(f"active: policy version {self.version} drives the robot")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        self.get_logger().warn("inactive: holding (commanding zero)")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        if self.configured:
+            self._release()
+        self.finished = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self) -> None:
+        for sub in self.subscriptions_:
+            self.destroy_subscription(sub)
+        for pub in (self.pub_cmd, self.pub_transition, self.pub_update):
+            self.destroy_publisher(pub)
+        self.destroy_timer(self.watchdog)
+        self.configured = False
 
     # -- θ updates --------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -135,6 +179,9 @@ class Controller(Node):
         if self.stopped:
             self.stopped = False
             self.get_logger().info(f"valid sensor data again at step {step}: policy resumes")
+        if not self.active:
+            self.pub_cmd.publish(fill_command(TwistStamped(), step, np.zeros(ROWS), self.dt_ns))  # hold
+            return
         self._apply_pending()
         action = self.policy.act(self.theta, observation[None, :])[0]
         self.pub_cmd.publish(fill_command(TwistStamped(), step, action, self.dt_ns))
@@ -150,7 +197,7 @@ class Controller(Node):
 
     def _watchdog(self) -> None:
         idle = time.monotonic() - self.last_data
-        if self.last_step is None:
+        if self.last_step is None or not self.active:
             return  # lockstep waits for the first observation; a command now would move the robot unasked
         if idle > self.get_parameter("stale_timeout").value and not self.stopped:
             self._stop(self.last_step, f"no sensor data for {idle:.2f} s")

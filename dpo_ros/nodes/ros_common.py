@@ -1,6 +1,9 @@
 """rclpy plumbing shared by the nodes: QoS profiles, message builders, and the init/spin/shutdown main."""
 from __future__ import annotations
 
+import ctypes
+import os
+import signal
 import sys
 from typing import Callable
 
@@ -33,12 +36,32 @@ def as_vector(msg_vector) -> np.ndarray:
     return np.array([msg_vector.x, msg_vector.y, msg_vector.z], dtype=np.float64)
 
 
+LAUNCHER_ENV = "DPO_ROS_LAUNCHER_PID"  # set by bringup: the process whose death ends this node
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def end_with_launcher() -> None:
+    """A node that bringup started gets SIGTERM when bringup ends, however it ends (SIGKILL included).
+
+    The kernel's parent-death signal; if the launcher died before it was set, the node leaves at once.
+    Nodes started any other way (``ros2 run``, a shell) are left alone.
+    """
+    launcher = os.environ.get(LAUNCHER_ENV)
+    if not launcher:
+        return
+    if ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    if os.getppid() != int(launcher):
+        raise SystemExit(f"launcher {launcher} is gone; not starting")
+
+
 def spin_main(make_node: Callable[[list], object], args=None) -> int:
     """init → node → spin → clean shutdown on completion, Ctrl-C (SIGINT) or SIGTERM.
 
     A node ends its own run by setting ``finished = True`` (and ``exit_code``).
     """
     argv = sys.argv if args is None else args
+    end_with_launcher()
     rclpy.init(args=argv)
     node = None
     # The events executor (experimental in Jazzy's rclpy) dispatches from middleware events instead of
