@@ -47,7 +47,8 @@ def build_config(args) -> dict:
     return config
 
 
-def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float) -> dict[str, list[str]]:
+def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float,
+                  wait_timeout: float = 60.0) -> dict[str, list[str]]:
     py = [sys.executable, "-m"]
     episodic = config["batch"]["mode"] == "episodic"
     hold = config["batch"]["steps"] if episodic and mode == "lockstep" else 0
@@ -58,7 +59,8 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
         "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true",
                             "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}"],
         "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
-                            "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}", *world],
+                            "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}",
+                            "-p", f"wait_timeout:={float(wait_timeout)}", *world],
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true",
                          "-p", f"run_dir:={run_dir}"],
     }
@@ -154,7 +156,7 @@ def run(args) -> int:
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     env = ros_environment(args.domain_id)
-    commands = node_commands(config, out, args.mode, args.realtime_factor)
+    commands = node_commands(config, out, args.mode, args.realtime_factor, args.wait_timeout)
     with session(args.domain_id, "bringup") as manager:
         clash = sorted(manager.node_names(DISCOVERY_S) & {f"/{name}" for name in commands})
         if clash:
@@ -205,6 +207,8 @@ def main(argv=None) -> int:
     parser.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     parser.add_argument("--batch-mode", choices=["episodic", "continuous"], default="episodic")
     parser.add_argument("--realtime-factor", type=float, default=1.0)
+    parser.add_argument("--wait-timeout", type=float, default=60.0,
+                        help="lockstep: seconds the simulator waits for a command or a reset before the run fails")
     parser.add_argument("--domain-id", type=int, default=1 + os.getpid() % 100,
                         help="ROS_DOMAIN_ID of the three nodes (default: from the process id)")
     args = parser.parse_args(argv)

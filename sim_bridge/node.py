@@ -11,24 +11,37 @@ A malformed command (wrong length, NaN/Inf, a step that is not a whole number)
 is rejected with its reason logged and changes nothing: the last valid command
 stays in force. Out-of-range controls are clipped to [−1, 1] and counted.
 The compass fault is the dynamic parameter ``compass_offset_deg``.
+
+No silent stall: in lockstep, waiting longer than ``wait_timeout`` seconds
+for the controller's command or the learner's reset logs exactly what it
+waits for, reports it on ``/diagnostics`` (ERROR) and ends the node with exit
+code 3 (``bringup`` exits with that reason). ``/diagnostics`` (1 Hz): steps/s,
+real-time factor, refused commands.
 """
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock as RclpyClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, MagneticField
 from std_srvs.srv import Trigger
 
-from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS, spin_main, stamp
+from dpo_ros.nodes.health import sim_health
+from dpo_ros.nodes.ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, STREAM_QOS,
+                                      diagnostic_array, spin_main, stamp)
 from dpo_ros.nodes.wire import BASE_FRAME, MalformedMessage, decode_command, step_to_time
 from sim_bridge.world import World, WorldConfig
 
 MODES = ("lockstep", "realtime")
+STALLED_EXIT_CODE = 3
 STARTUP_REPUBLISH_S = 0.5  # until the first command: subscribers may not have matched yet
 
 
@@ -41,18 +54,24 @@ class SimBridge(Node):
         self.declare_parameter("realtime_factor", 1.0, ParameterDescriptor(description="realtime: sim speed-up"))
         self.declare_parameter("episode_steps", 0, ParameterDescriptor(
             description="lockstep: hold after this many steps of an episode until ~/reset (0: never hold)"))
+        self.declare_parameter("wait_timeout", 60.0, ParameterDescriptor(
+            description="lockstep: wall seconds to wait for a command or a reset before giving up (0: forever)"))
+        self.declare_parameter("controller_node", "controller", ParameterDescriptor(
+            description="the only node whose cmd_vel commands are executed"))
         for name in ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance"):
             self.declare_parameter(name, getattr(world_defaults, name), ParameterDescriptor(read_only=True))
         self.declare_parameter("compass_offset_deg", 0.0, ParameterDescriptor(
             description="goal-compass fault in degrees (counter-clockwise); may change at run time"))
         p = {name: self.get_parameter(name).value for name in
              ("seed", "mode", "realtime_factor", "episode_steps", "frame_skip", "goal_radius", "goal_bonus",
-              "placement_extent", "goal_min_distance", "compass_offset_deg")}
+              "placement_extent", "goal_min_distance", "compass_offset_deg", "wait_timeout", "controller_node")}
         if p["mode"] not in MODES:
             raise ValueError(f"sim_bridge mode must be one of {MODES}, got {p['mode']!r}")
         if not p["realtime_factor"] > 0:
             raise ValueError(f"realtime_factor must be > 0, got {p['realtime_factor']}")
         self.mode, self.episode_steps = p["mode"], int(p["episode_steps"])
+        self.realtime_factor, self.wait_timeout = p["realtime_factor"], p["wait_timeout"]
+        self.controller = p["controller_node"]
         world_keys = ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
                       "compass_offset_deg")
         self.world = World({k: p[k] for k in world_keys}, seed=int(p["seed"]))
@@ -67,6 +86,8 @@ class SimBridge(Node):
         self.pub_clock = self.create_publisher(Clock, "/clock", STREAM_QOS)
         self.create_subscription(TwistStamped, "cmd_vel", self._on_command, STREAM_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
+        self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
 
         self.step = 0  # control steps since start; stamps are step · dt
         self.episode = 0
@@ -74,7 +95,11 @@ class SimBridge(Node):
         self.command = np.zeros(2)  # last valid command (zero-order hold)
         self.commands_seen = 0
         self.rejected_commands = 0
+        self.foreign_commands = 0
         self.clipped_commands = 0
+        self.waiting_since = self.reported_at = time.monotonic()  # lockstep: since the last advance or reset
+        self.reported_step = 0
+        self.finished, self.exit_code = False, 0
         self.world.reset()
         self._publish(reward=0.0)
         if self.mode == "realtime":
@@ -133,12 +158,14 @@ class SimBridge(Node):
 
     # -- stepping ---------------------------------------------------------
     def _advance(self) -> None:
+        self.waiting_since = time.monotonic()
         _, reward, _ = self.world.step(self.command)
         self.step += 1
         self.steps_in_episode += 1
         self._publish(reward=reward)
 
     def _on_reset(self, request, response):
+        self.waiting_since = time.monotonic()
         self.world.reset()
         self.step += 1
         self.episode += 1
@@ -147,6 +174,33 @@ class SimBridge(Node):
         response.success = True
         response.message = f"episode {self.episode} started at step {self.step}"
         return response
+
+    # -- health -----------------------------------------------------------
+    def _waiting_for(self) -> str:
+        """What lockstep waits for, if it has waited longer than wait_timeout (else "")."""
+        waited = time.monotonic() - self.waiting_since
+        if self.mode != "lockstep" or not self.wait_timeout or waited <= self.wait_timeout:
+            return ""
+        if self.holding:
+            return (f"waited {waited:.1f} s for ~/reset (from the learner) at the end of episode {self.episode}, "
+                    f"step {self.step}")
+        return (f"waited {waited:.1f} s for the command of step {self.step} on cmd_vel from /{self.controller} "
+                f"({self.commands_seen} commands executed, {self.foreign_commands} foreign and "
+                f"{self.rejected_commands} malformed refused)")
+
+    def _report(self) -> None:
+        now = time.monotonic()
+        elapsed, steps = now - self.reported_at, self.step - self.reported_step
+        self.reported_at, self.reported_step = now, self.step
+        waiting_for = self._waiting_for()
+        health = sim_health(mode=self.mode, step=self.step, steps_per_s=steps / elapsed,
+                            realtime_factor=steps * self.dt_ns / 1e9 / elapsed, target_factor=self.realtime_factor,
+                            rejected_commands=self.rejected_commands, foreign_commands=self.foreign_commands,
+                            waiting_for=waiting_for)
+        self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
+        if waiting_for:
+            self.get_logger().fatal(f"stalled: {waiting_for}; giving up")
+            self.finished, self.exit_code = True, STALLED_EXIT_CODE
 
     def _publish(self, reward: float) -> None:
         sec, nanosec = step_to_time(self.step, self.dt_ns)

@@ -15,13 +15,15 @@ from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomic
 from sensor_msgs.msg import Imu, MagneticField
 from std_msgs.msg import Float64MultiArray
 
-from dpo_ros.bringup import node_commands
+from dpo_ros.bringup import MANAGED, node_commands
 from dpo_ros.core import LinearPolicy
 from dpo_ros.experiments.config import resolve_config
 from dpo_ros.experiments.runner import run_seed
 from dpo_ros.experiments.setups import load_factory_theta
 from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS
+from dpo_ros.lifecycle_manager import bring_up
 from dpo_ros.nodes.run_store import RunStore
+from dpo_ros.ros_client import session
 from dpo_ros.nodes.wire import decode_command, fill_command
 from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, start_active_controller, stop
 
@@ -84,9 +86,13 @@ def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
     commands = node_commands(config, out, "lockstep", 1.0)
     env = ros_env(domain)
     logs = {name: open(tmp_path / f"{name}.log", "ab") for name in commands}
-    procs = {name: subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
-             for name in commands}
+    procs = {}
     try:
+        for name in commands:  # bringup's order: the controller active before the sim starts
+            procs[name] = subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
+            if name in MANAGED:
+                with session(domain, "test_lifecycle_manager") as manager:
+                    bring_up(manager, [f"/{name}"], timeout=30.0)
         # Kill the learner in the middle of the second batch: one of its episodes stored, one not yet.
         deadline = time.monotonic() + 120
         while not list((out / "batches" / "0001").glob("episode_*.npz")):
@@ -255,11 +261,61 @@ def command(step, forward, turn):
     return fill_command(TwistStamped(), step, [forward, turn], DT_NS)
 
 
+def diagnostics_of(node, spin_until, name, predicate, timeout=20.0):
+    """The first /diagnostics status of ``name`` that satisfies ``predicate`` (None if none in time)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from dpo_ros.nodes.ros_common import DIAGNOSTICS_QOS
+
+    found = []
+    sub = node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: found.extend(
+        s for s in m.status if s.name == name and predicate(s)), DIAGNOSTICS_QOS)
+    spin_until(lambda: found, timeout)
+    node.destroy_subscription(sub)
+    return found[0] if found else None
+
+
+def test_controller_diagnostics_warn_on_a_rejected_theta_and_error_on_stale_data(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticStatus as Status
+
+    domain = new_domain()
+    proc = start_active_controller({"max_theta_step": 0.5, "stale_timeout": 0.5}, domain, tmp_path / "c.log")
+    try:
+        with probe_node(domain) as (node, spin_until):
+            ok = diagnostics_of(node, spin_until, "controller", lambda s: True)
+            assert ok.level == Status.OK and "waiting for the first observation" in ok.message
+            assert not set_theta(node, spin_until, load_factory_theta().ravel() + 0.6).results[0].successful
+            warn = diagnostics_of(node, spin_until, "controller", lambda s: s.level == Status.WARN)
+            assert "last θ update rejected: theta step 0.6 exceeds max_theta_step 0.5" in warn.message
+            assert {v.key: v.value for v in warn.values}["rejected updates"] == "1"
+            pubs, transitions = sensor_rig(node, spin_until)
+            publish_sensors(node, pubs, 1)  # one observation, then nothing: stale after 0.5 s
+            error = diagnostics_of(node, spin_until, "controller", lambda s: s.level == Status.ERROR)
+            assert "safety stop: commanding zero" in error.message
+            assert {v.key: v.value for v in error.values}["safety stops"] == "1"
+    finally:
+        stop(proc)
+
+
+def test_sim_that_waits_too_long_says_for_what_and_exits(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticStatus as Status
+
+    domain, log = new_domain(), tmp_path / "sim.log"
+    proc = start("sim_bridge.node", {"mode": "lockstep", "wait_timeout": 1.0}, domain, log)
+    try:
+        with probe_node(domain) as (node, spin_until):
+            error = diagnostics_of(node, spin_until, "sim_bridge", lambda s: s.level == Status.ERROR)
+            assert "stalled: waited" in error.message and "command of step 0 on cmd_vel from /controller" in error.message
+        assert proc.wait(20) == 3
+    finally:
+        stop(proc)
+    assert "[FATAL]" in log.read_text() and "for the command of step 0 on cmd_vel from /controller" in log.read_text()
+
+
 def test_controller_lifecycle_holds_when_inactive_and_drives_when_active(tmp_path):
     from lifecycle_msgs.msg import Transition
 
     from dpo_ros.lifecycle_manager import bring_down, change_state, get_state
-    from dpo_ros.ros_client import session
 
     domain = new_domain()
     proc = start("dpo_ros.nodes.controller", {}, domain, tmp_path / "controller.log")
@@ -397,3 +453,22 @@ def test_bringup_refuses_a_domain_with_nodes_of_the_same_names(tmp_path):
         assert squatter.poll() is None  # the other run's node is left alone
     finally:
         stop(squatter)
+
+
+def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "50", "--out",
+            str(tmp_path / "run"), "--domain-id", str(new_domain()), "--wait-timeout", "2",
+            *[a for s in SMALL for a in ("--set", s)]]
+    bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        for line in bringup.stdout:
+            if line.startswith("iter    1/"):
+                break
+        (learner,) = [pid for pid in children_of(bringup.pid)
+                      if b"dpo_ros.nodes.learner" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        os.kill(learner, signal.SIGSTOP)  # a learner that never asks for the next episode
+        out, err = bringup.communicate(timeout=120)
+    finally:
+        bringup.kill()
+    assert bringup.returncode == 3, err
+    assert "sim_bridge exited with 3" in err and "for ~/reset (from the learner) at the end of episode" in err

@@ -23,6 +23,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -33,7 +34,9 @@ from std_msgs.msg import Float64MultiArray
 from ..core import LinearPolicy
 from ..experiments.setups import load_factory_theta
 from .observation_assembler import ObservationAssembler, observation_or_none
-from .ros_common import HISTORY_QOS, LATCHED_QOS, STREAM_QOS, as_vector, spin_main, stamp_ns
+from .health import controller_health
+from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS, as_vector,
+                         diagnostic_array, spin_main, stamp_ns)
 from .theta_validation import validate_theta
 from .wire import encode_policy_update, encode_transition, fill_command
 
@@ -64,8 +67,13 @@ class Controller(LifecycleNode):
 
         self.active = False
         self.configured = False
-        self.safety_stops = 0
+        self.stopped = False  # commanding zero because of stale or invalid data
+        self.last_step = None  # no observation yet
+        self.safety_stops = self.rejected_updates = 0
+        self.last_rejection = None  # reason of the latest θ request, cleared by an accepted one
         self.finished = False  # spin_main's loop ends after the shutdown transition
+        self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"policy version 0, |θ|max {np.abs(self.theta).max():.3g}; unconfigured")
 
     # -- lifecycle --------------------------------------------------------
@@ -81,8 +89,7 @@ class Controller(LifecycleNode):
         self.pub_update = self.create_publisher(Float64MultiArray, "policy_updates", LATCHED_QOS)
         self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
         self.last_data = time.monotonic()
-        self.last_step = None  # no observation yet: nothing to stop
-        self.stopped = False  # commanding zero because of stale or invalid data
+        self.last_step, self.stopped = None, False
         self.watchdog = self.create_timer(0.05, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.configured = True
         self.get_logger().info("configured: inactive, holding (commanding zero)")
@@ -94,7 +101,7 @@ class Controller(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.active = False
+        self.active = self.stopped = False  # a hold commands zero anyway
         self.get_logger().warn("inactive: holding (commanding zero)")
         return TransitionCallbackReturn.SUCCESS
 
@@ -126,6 +133,8 @@ class Controller(LifecycleNode):
                                            self.get_parameter("max_theta_step").value)
                 if reason:
                     self.get_logger().error(f"rejected theta update: {reason}")
+                    self.rejected_updates += 1  # bookkeeping for /diagnostics; θ itself is untouched
+                    self.last_rejection = reason
                     return SetParametersResult(successful=False, reason=reason)
             elif param.name == "max_theta_step" and not (isinstance(param.value, float) and param.value > 0):
                 return SetParametersResult(successful=False, reason="max_theta_step must be a float > 0")
@@ -138,6 +147,7 @@ class Controller(LifecycleNode):
         for param in params:
             if param.name == "theta":
                 self.pending, _ = validate_theta(param.value, self._latest_theta(), np.inf)
+                self.last_rejection = None
 
     def _latest_theta(self) -> np.ndarray:
         """A second update before the next step is bounded against the first one, not the θ in force."""
@@ -194,6 +204,14 @@ class Controller(LifecycleNode):
             self.get_logger().warn(f"{why}; commanding zero until valid data returns")
         self.stopped = True
         self.pub_cmd.publish(fill_command(TwistStamped(), step, np.zeros(ROWS), self.dt_ns))
+
+    def _report(self) -> None:
+        health = controller_health(
+            state="active" if self.active else "inactive" if self.configured else "unconfigured",
+            version=self.version, safety_stops=self.safety_stops, stopped=self.stopped,
+            rejected_updates=self.rejected_updates, last_rejection=self.last_rejection,
+            data_age=None if self.last_step is None else time.monotonic() - self.last_data)
+        self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
 
     def _watchdog(self) -> None:
         idle = time.monotonic() - self.last_data

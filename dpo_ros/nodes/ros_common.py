@@ -10,6 +10,7 @@ from typing import Callable
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -19,6 +20,9 @@ STREAM_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, histor
 # Rewards and transitions: also kept for late joiners, so a restarted learner recovers what it missed.
 HISTORY_QOS = QoSProfile(depth=4096, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /diagnostics as ROS tools expect it (reliable, volatile, the default depth).
+DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+DIAGNOSTICS_PERIOD_S = 1.0
 # Latched announcements: the newest one reaches every late subscriber.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -84,3 +88,13 @@ def spin_main(make_node: Callable[[list], object], args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def diagnostic_array(healths, stamp_msg):
+    """diagnostic_msgs/DiagnosticArray of ``health.Health`` records (hardware id: the node's name)."""
+    array = DiagnosticArray()
+    array.header.stamp = stamp_msg
+    array.status = [DiagnosticStatus(level=bytes([h.level]), name=h.name, message=h.message, hardware_id=h.name,
+                                     values=[KeyValue(key=k, value=str(v)) for k, v in h.values.items()])
+                    for h in healths]
+    return array

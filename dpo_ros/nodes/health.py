@@ -1,0 +1,57 @@
+"""What each node reports on ``/diagnostics``: levels and messages as an operator reads them, as pure functions.
+
+ERROR: the node is not doing its job (the controller commands zero because its
+data is stale or invalid; the simulator has waited longer than allowed).
+WARN: it works, but someone should look (the robot is held on purpose, a θ
+update or a command was refused). OK: running as configured. The ROS message
+is built from a ``Health`` by ``ros_common.diagnostic_array``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
+
+
+@dataclass(frozen=True)
+class Health:
+    name: str
+    level: int
+    message: str
+    values: dict = field(default_factory=dict)
+
+
+def controller_health(*, state: str, version: int, safety_stops: int, stopped: bool, rejected_updates: int,
+                      last_rejection: Optional[str], data_age: Optional[float]) -> Health:
+    values = {"lifecycle state": state, "policy version": version, "safety stops": safety_stops,
+              "rejected updates": rejected_updates,
+              "data age (s)": "no data yet" if data_age is None else f"{data_age:.3f}"}
+    if stopped:
+        level, message = ERROR, f"safety stop: commanding zero, no valid sensor data for {data_age:.2f} s"
+    elif state != "active":
+        level, message = WARN, f"{state}: holding (commanding zero)"
+    elif last_rejection:
+        level, message = WARN, f"last θ update rejected: {last_rejection}"
+    elif data_age is None:
+        level, message = OK, f"policy version {version} in force, waiting for the first observation"
+    else:
+        level, message = OK, f"policy version {version} in force"
+    return Health("controller", level, message, values)
+
+
+def sim_health(*, mode: str, step: int, steps_per_s: float, realtime_factor: float, target_factor: float,
+               rejected_commands: int, foreign_commands: int, waiting_for: Optional[str]) -> Health:
+    values = {"mode": mode, "step": step, "steps/s": f"{steps_per_s:.1f}", "real-time factor": f"{realtime_factor:.3f}",
+              "malformed commands refused": rejected_commands, "foreign commands refused": foreign_commands}
+    if waiting_for:
+        level, message = ERROR, f"stalled: {waiting_for}"
+    elif foreign_commands:
+        level, message = WARN, f"refused {foreign_commands} command(s) from publishers other than the controller"
+    elif rejected_commands:
+        level, message = WARN, f"refused {rejected_commands} malformed command(s)"
+    elif mode == "realtime" and step and realtime_factor < 0.9 * target_factor:
+        level, message = WARN, f"running at {realtime_factor:.2f}× real time, below the target {target_factor:g}×"
+    else:
+        level, message = OK, f"{mode}, step {step}"
+    return Health("sim_bridge", level, message, values)
