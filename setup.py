@@ -29,6 +29,7 @@ setup(
             "sim_bridge = sim_bridge.node:main",
             "controller = dpo_ros.nodes.controller:main",
             "learner = dpo_ros.nodes.learner:main",
+            "recorder = dpo_ros.nodes.recorder:main",
         ],
     },
 )

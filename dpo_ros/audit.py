@@ -1,4 +1,7 @@
-"""``python -m dpo_ros.audit RUN_DIR``: recompute every recorded command from its observation and θ version.
+"""``python -m dpo_ros.audit RUN_DIR`` (or ``--bag RUN_DIR/bag``): recompute every command from its observation and θ.
+
+With ``--bag`` it checks the simulator's record of what it executed, from
+the rosbag2 bag alone (``bag_audit``); without, the episodes the learner stored.
 
 Invariant 1 of the design: every command the controller sent equals
 clip(θ_v s) for the policy version v it reported. The audit reads the
@@ -46,8 +49,13 @@ def audit_run(run_dir: Path) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m dpo_ros.audit", description=__doc__.split("\n\n")[0])
-    parser.add_argument("run_dir")
+    parser.add_argument("run_dir", nargs="?")
+    parser.add_argument("--bag", help="a run's rosbag2 bag directory (RUN_DIR/bag): audit what the simulator executed")
     args = parser.parse_args(argv)
+    if args.bag:
+        return _report_bag(Path(args.bag))
+    if args.run_dir is None:
+        parser.error("give RUN_DIR or --bag BAG_DIR")
     if not (Path(args.run_dir) / "policy_versions.json").exists():
         print(f"error: {args.run_dir} is not a dpo_ros ROS run directory (no policy_versions.json)", file=sys.stderr)
         return 2
@@ -55,6 +63,20 @@ def main(argv=None) -> int:
     print(json.dumps(result, indent=1))
     print(f"{result['commands_checked']} commands recomputed: {result['mismatches']} mismatches, "
           f"{result['random_actions']} actions drawn at random")
+    return 0 if result["random_actions"] == 0 else 1
+
+
+def _report_bag(bag: Path) -> int:
+    if not (bag / "metadata.yaml").exists():
+        print(f"error: {bag} is not a rosbag2 bag (no metadata.yaml)", file=sys.stderr)
+        return 2
+    from .bag_audit import audit_bag
+
+    result = audit_bag(bag)
+    print(json.dumps(result, indent=1))
+    print(f"{result['commands_executed']} executed commands: {result['commands_checked']} recomputed, "
+          f"{result['holds']} holds, {result['mismatches']} mismatches, {result['random_actions']} actions no "
+          "policy of the run explains")
     return 0 if result["random_actions"] == 0 else 1
 
 

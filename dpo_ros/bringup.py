@@ -56,11 +56,13 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
     theta = robot_theta0(config["policy"]["theta0"]).ravel().tolist()
     dt = 0.002 * config["env"]["frame_skip"]
     return {  # start order
+        "recorder": py + ["dpo_ros.nodes.recorder", "--ros-args", "-p", f"bag:={run_dir / 'bag'}"],
         "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true",
                             "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}"],
         "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
                             "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}",
-                            "-p", f"wait_timeout:={float(wait_timeout)}", *world],
+                            "-p", f"wait_timeout:={float(wait_timeout)}",
+                            "-p", "wait_for_subscribers:=2", *world],  # the controller and the recorder
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true",
                          "-p", f"run_dir:={run_dir}"],
     }

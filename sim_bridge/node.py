@@ -37,7 +37,9 @@ from std_srvs.srv import Trigger
 from dpo_ros.nodes.health import sim_health
 from dpo_ros.nodes.ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, STREAM_QOS,
                                       diagnostic_array, spin_main, stamp)
-from dpo_ros.nodes.wire import BASE_FRAME, MalformedMessage, decode_command, step_to_time
+from dpo_ros.nodes.publisher_identity import IdentifiedSubscription
+from dpo_ros.nodes.wire import MalformedMessage, decode_command, fill_command, step_to_time
+from sim_bridge.messages import reward_message, sensor_messages
 from sim_bridge.world import World, WorldConfig
 
 MODES = ("lockstep", "realtime")
@@ -58,33 +60,36 @@ class SimBridge(Node):
             description="lockstep: wall seconds to wait for a command or a reset before giving up (0: forever)"))
         self.declare_parameter("controller_node", "controller", ParameterDescriptor(
             description="the only node whose cmd_vel commands are executed"))
+        self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
+            description="subscribers every sensor topic must have before the first observation"))
         for name in ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance"):
             self.declare_parameter(name, getattr(world_defaults, name), ParameterDescriptor(read_only=True))
         self.declare_parameter("compass_offset_deg", 0.0, ParameterDescriptor(
             description="goal-compass fault in degrees (counter-clockwise); may change at run time"))
         p = {name: self.get_parameter(name).value for name in
              ("seed", "mode", "realtime_factor", "episode_steps", "frame_skip", "goal_radius", "goal_bonus",
-              "placement_extent", "goal_min_distance", "compass_offset_deg", "wait_timeout", "controller_node")}
+              "placement_extent", "goal_min_distance", "compass_offset_deg", "wait_timeout", "controller_node",
+              "wait_for_subscribers")}
         if p["mode"] not in MODES:
             raise ValueError(f"sim_bridge mode must be one of {MODES}, got {p['mode']!r}")
         if not p["realtime_factor"] > 0:
             raise ValueError(f"realtime_factor must be > 0, got {p['realtime_factor']}")
         self.mode, self.episode_steps = p["mode"], int(p["episode_steps"])
         self.realtime_factor, self.wait_timeout = p["realtime_factor"], p["wait_timeout"]
-        self.controller = p["controller_node"]
+        self.controller, self.wait_for_subscribers = f"/{p['controller_node']}", int(p["wait_for_subscribers"])
         world_keys = ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
                       "compass_offset_deg")
         self.world = World({k: p[k] for k in world_keys}, seed=int(p["seed"]))
         self.dt_ns = int(round(self.world.model.opt.timestep * self.world.config.frame_skip * 1e9))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.pub_imu = self.create_publisher(Imu, "imu", STREAM_QOS)
-        self.pub_mag = self.create_publisher(MagneticField, "magnetic_field", STREAM_QOS)
-        self.pub_vel = self.create_publisher(Vector3Stamped, "velocity", STREAM_QOS)
-        self.pub_compass = self.create_publisher(Vector3Stamped, "goal_compass", STREAM_QOS)
+        self.sensor_pubs = [self.create_publisher(t, n, STREAM_QOS) for t, n in (
+            (Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
+            (Vector3Stamped, "goal_compass"))]
         self.pub_reward = self.create_publisher(Vector3Stamped, "reward", HISTORY_QOS)
         self.pub_clock = self.create_publisher(Clock, "/clock", STREAM_QOS)
-        self.create_subscription(TwistStamped, "cmd_vel", self._on_command, STREAM_QOS)
+        self.commands = IdentifiedSubscription(self, TwistStamped, "cmd_vel", STREAM_QOS, self._on_command)
+        self.pub_executed = self.create_publisher(TwistStamped, "~/executed_cmd_vel", HISTORY_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
@@ -92,7 +97,7 @@ class SimBridge(Node):
         self.step = 0  # control steps since start; stamps are step · dt
         self.episode = 0
         self.steps_in_episode = 0
-        self.command = np.zeros(2)  # last valid command (zero-order hold)
+        self.command, self.command_step = np.zeros(2), -1  # last valid command (zero-order hold), its step
         self.commands_seen = 0
         self.rejected_commands = 0
         self.foreign_commands = 0
@@ -101,11 +106,7 @@ class SimBridge(Node):
         self.reported_step = 0
         self.finished, self.exit_code = False, 0
         self.world.reset()
-        self._publish(reward=0.0)
-        if self.mode == "realtime":
-            self.create_timer(self.dt_ns / 1e9 / p["realtime_factor"], self._realtime_tick)
-        else:
-            self._startup_timer = self.create_timer(STARTUP_REPUBLISH_S, self._republish_until_commanded)
+        self._startup_timer = self.create_timer(0.02, self._start_when_subscribed)
         self.get_logger().info(f"{self.mode} world, seed {p['seed']}, dt {self.dt_ns / 1e6:g} ms, "
                                f"compass offset {self.world.compass_offset_deg:g}°")
 
@@ -127,7 +128,13 @@ class SimBridge(Node):
     def holding(self) -> bool:
         return self.mode == "lockstep" and 0 < self.episode_steps <= self.steps_in_episode
 
-    def _on_command(self, msg: TwistStamped) -> None:
+    def _on_command(self, msg: TwistStamped, publisher) -> None:
+        if publisher != self.controller:
+            self.foreign_commands += 1
+            self.get_logger().error(f"refused a cmd_vel command from {publisher or 'an unnamed node'}: only "
+                                    f"{self.controller} drives the robot ({self.foreign_commands} refused)",
+                                    throttle_duration_sec=1.0)
+            return
         try:
             step, action = decode_command(msg, self.dt_ns)
         except MalformedMessage as err:
@@ -138,14 +145,31 @@ class SimBridge(Node):
         if not np.array_equal(clipped, action):
             self.clipped_commands += 1
             self.get_logger().warn(f"command {action.tolist()} clipped to {clipped.tolist()}")
-        self.commands_seen += 1
         if self.mode == "realtime":
-            self.command = clipped
+            if step >= self.command_step:  # an older answer arriving late changes nothing
+                self._execute(step, clipped)
             return
         if step != self.step or self.holding:
             return  # an answer to an older observation, or the episode is over: nothing to do
-        self.command = clipped
+        self._execute(step, clipped)
         self._advance()
+
+    def _execute(self, step: int, action: np.ndarray) -> None:
+        """Put a command in force and record it: the record is what ``audit --bag`` checks."""
+        self.command, self.command_step = action, step
+        self.commands_seen += 1
+        self.pub_executed.publish(fill_command(TwistStamped(), step, action, self.dt_ns))
+
+    def _start_when_subscribed(self) -> None:
+        """The first observation once every sensor topic has its subscribers (controller, recorder)."""
+        if min(pub.get_subscription_count() for pub in self.sensor_pubs) < self.wait_for_subscribers:
+            return
+        self._startup_timer.cancel()
+        self._publish(reward=0.0)
+        if self.mode == "realtime":
+            self.create_timer(self.dt_ns / 1e9 / self.realtime_factor, self._realtime_tick)
+        else:
+            self._startup_timer = self.create_timer(STARTUP_REPUBLISH_S, self._republish_until_commanded)
 
     def _republish_until_commanded(self) -> None:
         if self.commands_seen:
@@ -203,30 +227,11 @@ class SimBridge(Node):
             self.finished, self.exit_code = True, STALLED_EXIT_CODE
 
     def _publish(self, reward: float) -> None:
-        sec, nanosec = step_to_time(self.step, self.dt_ns)
-        t = stamp(sec, nanosec)
-        readings = self.world.sensor_readings()
-        imu = Imu()
-        imu.header.stamp, imu.header.frame_id = t, BASE_FRAME
-        imu.orientation_covariance[0] = -1.0  # no orientation estimate
-        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = readings["accelerometer"]
-        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = readings["gyro"]
-        mag = MagneticField()
-        mag.header.stamp, mag.header.frame_id = t, BASE_FRAME
-        mag.magnetic_field.x, mag.magnetic_field.y, mag.magnetic_field.z = readings["magnetometer"]
-        vel = Vector3Stamped()
-        vel.header.stamp, vel.header.frame_id = t, BASE_FRAME
-        vel.vector.x, vel.vector.y, vel.vector.z = readings["velocimeter"]
-        compass = Vector3Stamped()
-        compass.header.stamp, compass.header.frame_id = t, BASE_FRAME
-        compass.vector.x, compass.vector.y = readings["compass"]
+        t = stamp(*step_to_time(self.step, self.dt_ns))
         # Sensors first: they are the controller's critical path in lockstep; reward and clock feed the learner.
-        for pub, msg in ((self.pub_imu, imu), (self.pub_mag, mag), (self.pub_vel, vel), (self.pub_compass, compass)):
+        for pub, msg in zip(self.sensor_pubs, sensor_messages(self.world.sensor_readings(), t)):
             pub.publish(msg)
-        r = Vector3Stamped()
-        r.header.stamp = t
-        r.vector.x, r.vector.y, r.vector.z = float(reward), float(self.episode), float(self.steps_in_episode)
-        self.pub_reward.publish(r)
+        self.pub_reward.publish(reward_message(t, reward, self.episode, self.steps_in_episode))
         self.pub_clock.publish(Clock(clock=t))
 
 

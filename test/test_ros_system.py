@@ -52,6 +52,66 @@ def test_lockstep_run_is_bit_identical_to_the_offline_runner_and_audits_clean(tm
     assert (out / "figure.png").stat().st_size > 0
     audit = subprocess.run([sys.executable, "-m", "dpo_ros.audit", str(out)], capture_output=True, text=True)
     assert audit.returncode == 0 and "0 mismatches, 0 actions drawn at random" in audit.stdout
+    check_bag(out, summary["audit"])
+
+
+def check_bag(out, run_audit):
+    """The run's rosbag2 bag: every topic with the right counts, and an audit from it alone agreeing with the run's."""
+    from rosbags.rosbag2 import Reader
+
+    from dpo_ros.bag_audit import audit_bag
+    from dpo_ros.nodes.recorder import TOPICS
+
+    with Reader(out / "bag") as reader:
+        assert "storage_identifier: mcap" in (out / "bag" / "metadata.yaml").read_text()
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert set(counts) == set(TOPICS)
+        imu_stamps = {m.header.stamp.nanosec + 10**9 * m.header.stamp.sec for m in bag_messages(reader, "/imu")}
+    executed = counts["/sim_bridge/executed_cmd_vel"]
+    assert executed == run_audit["commands_checked"]  # episodic lockstep: each stored step executed once
+    assert counts["/transitions"] == len(imu_stamps)  # one policy action per observation
+    for topic in ("/magnetic_field", "/velocity", "/goal_compass", "/reward", "/clock"):
+        assert counts[topic] == counts["/imu"] >= len(imu_stamps), topic
+    assert counts["/policy_updates"] == len(RunStore(out).load_versions())
+    assert counts["/cmd_vel"] >= counts["/transitions"] and counts["/diagnostics"] >= 1
+    bag = audit_bag(out / "bag")
+    assert (bag["commands_checked"], bag["mismatches"], bag["random_actions"]) == (executed, 0, 0)
+    done = subprocess.run([sys.executable, "-m", "dpo_ros.audit", "--bag", str(out / "bag")], capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stdout
+    planted = plant_foreign_command(out / "bag", out / "planted")
+    assert audit_bag(planted)["random_actions"] == 1
+    done = subprocess.run([sys.executable, "-m", "dpo_ros.audit", "--bag", str(planted)], capture_output=True,
+                          text=True)
+    assert done.returncode == 1 and "1 mismatches" in done.stdout
+
+
+def bag_messages(reader, topic):
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    connections = [c for c in reader.connections if c.topic == topic]
+    return [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages(connections=connections)]
+
+
+def plant_foreign_command(bag, planted):
+    """A copy of the bag in which the simulator executed one command (the 10th) that was not the controller's."""
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    executed = 0
+    with Reader(bag) as reader, Writer(planted, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        out = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store) for c in reader.connections}
+        for connection, t, raw in reader.messages():
+            if connection.topic == "/sim_bridge/executed_cmd_vel":
+                executed += 1
+                if executed == 10:
+                    msg = store.deserialize_cdr(raw, connection.msgtype)
+                    msg.twist.linear.x = 0.123
+                    raw = store.serialize_cdr(msg, connection.msgtype)
+            writer.write(out[connection.id], t, raw)
+    return planted
 
 
 def test_continuous_lockstep_run_learns_from_unbroken_windows_of_one_policy_version(tmp_path):
@@ -349,7 +409,7 @@ def test_controller_lifecycle_holds_when_inactive_and_drives_when_active(tmp_pat
 
 def test_sim_bridge_rejects_malformed_commands_and_clips_out_of_range(tmp_path):
     domain, log = new_domain(), tmp_path / "sim.log"
-    proc = start("sim_bridge.node", {"seed": 0, "mode": "lockstep"}, domain, log)
+    proc = start("sim_bridge.node", {"seed": 0, "mode": "lockstep", "controller_node": "test_probe"}, domain, log)
     try:
         with probe_node(domain) as (node, spin_until):
             rewards = {}
@@ -376,7 +436,8 @@ def test_compass_fault_can_be_injected_at_run_time(tmp_path):
     from sim_bridge.world import World
 
     domain = new_domain()
-    proc = start("sim_bridge.node", {"seed": 4, "mode": "lockstep"}, domain, tmp_path / "sim.log")
+    proc = start("sim_bridge.node", {"seed": 4, "mode": "lockstep", "controller_node": "test_probe"}, domain,
+                 tmp_path / "sim.log")
     try:
         with probe_node(domain) as (node, spin_until):
             compass = {}

@@ -33,9 +33,9 @@ from std_msgs.msg import Float64MultiArray
 
 from ..core import LinearPolicy
 from ..experiments.setups import load_factory_theta
-from .observation_assembler import ObservationAssembler, observation_or_none
+from .observation_assembler import ObservationAssembler, observation_or_none, readings_of
 from .health import controller_health
-from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS, as_vector,
+from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS,
                          diagnostic_array, spin_main, stamp_ns)
 from .theta_validation import validate_theta
 from .wire import encode_policy_update, encode_transition, fill_command
@@ -79,11 +79,9 @@ class Controller(LifecycleNode):
     # -- lifecycle --------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.assembler = ObservationAssembler()
-        self.subscriptions_ = [
-            self.create_subscription(Imu, "imu", self._on_imu, STREAM_QOS),
-            self.create_subscription(MagneticField, "magnetic_field", self._on_mag, STREAM_QOS),
-            self.create_subscription(Vector3Stamped, "velocity", self._on_velocity, STREAM_QOS),
-            self.create_subscription(Vector3Stamped, "goal_compass", self._on_compass, STREAM_QOS)]
+        self.subscriptions_ = [self.create_subscription(msg_type, topic, self._sensor_callback(topic), STREAM_QOS)
+                               for msg_type, topic in ((Imu, "imu"), (MagneticField, "magnetic_field"),
+                                                       (Vector3Stamped, "velocity"), (Vector3Stamped, "goal_compass"))]
         self.pub_cmd = self.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
         self.pub_transition = self.create_publisher(Float64MultiArray, "transitions", HISTORY_QOS)
         self.pub_update = self.create_publisher(Float64MultiArray, "policy_updates", LATCHED_QOS)
@@ -162,18 +160,8 @@ class Controller(LifecycleNode):
         self.get_logger().info(f"policy version {self.version} in force")
 
     # -- sensors ----------------------------------------------------------
-    def _on_imu(self, msg: Imu) -> None:
-        self._add("imu", msg.header.stamp, {"accelerometer": as_vector(msg.linear_acceleration),
-                                            "gyro": as_vector(msg.angular_velocity)})
-
-    def _on_mag(self, msg: MagneticField) -> None:
-        self._add("magnetic_field", msg.header.stamp, {"magnetometer": as_vector(msg.magnetic_field)})
-
-    def _on_velocity(self, msg: Vector3Stamped) -> None:
-        self._add("velocity", msg.header.stamp, {"velocimeter": as_vector(msg.vector)})
-
-    def _on_compass(self, msg: Vector3Stamped) -> None:
-        self._add("goal_compass", msg.header.stamp, {"compass": as_vector(msg.vector)[:2]})
+    def _sensor_callback(self, source: str):
+        return lambda msg: self._add(source, msg.header.stamp, readings_of(source, msg))
 
     def _add(self, source: str, header_stamp, readings: dict) -> None:
         complete = self.assembler.add(source, stamp_ns(header_stamp), readings)

@@ -13,6 +13,20 @@ MESSAGES = {"imu": ("accelerometer", "gyro"), "magnetic_field": ("magnetometer",
             "goal_compass": ("compass",)}
 
 
+def readings_of(source: str, msg) -> dict:
+    """The sensor readings one message of ``source`` carries (any object with the ROS field names)."""
+    vector = lambda v: np.array([v.x, v.y, v.z], dtype=np.float64)  # noqa: E731
+    if source == "imu":
+        return {"accelerometer": vector(msg.linear_acceleration), "gyro": vector(msg.angular_velocity)}
+    if source == "magnetic_field":
+        return {"magnetometer": vector(msg.magnetic_field)}
+    if source == "velocity":
+        return {"velocimeter": vector(msg.vector)}
+    if source == "goal_compass":
+        return {"compass": vector(msg.vector)[:2]}
+    raise KeyError(f"unknown sensor source {source!r}")
+
+
 class ObservationAssembler:
     """Collects readings per stamp; an observation is complete when every sensor of that stamp arrived.
 

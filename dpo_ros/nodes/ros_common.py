@@ -7,7 +7,6 @@ import signal
 import sys
 from typing import Callable
 
-import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -34,10 +33,6 @@ def stamp(sec: int, nanosec: int) -> Time:
 
 def stamp_ns(header_stamp) -> int:
     return int(header_stamp.sec) * 1_000_000_000 + int(header_stamp.nanosec)
-
-
-def as_vector(msg_vector) -> np.ndarray:
-    return np.array([msg_vector.x, msg_vector.y, msg_vector.z], dtype=np.float64)
 
 
 LAUNCHER_ENV = "DPO_ROS_LAUNCHER_PID"  # set by bringup: the process whose death ends this node

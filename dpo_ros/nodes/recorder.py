@@ -1,0 +1,85 @@
+"""The ``recorder`` node: the wire of a run as a rosbag2 bag (MCAP storage, metadata.yaml), what ``ros2 bag record`` does.
+
+``ros2 bag`` is not on PyPI; the bag is written with the ``rosbags`` library
+from the serialized messages exactly as they arrived (no deserialization, so
+it costs one copy per message). Every message gets its receive time (wall
+clock, ns), as ``ros2 bag record`` stamps it. The bag is closed (its
+metadata.yaml written) when the node ends, by Ctrl-C, SIGTERM or its
+launcher's death. An existing bag is never overwritten: a resumed run
+records into ``bag_1``, ``bag_2``, … beside it.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, MagneticField
+from std_msgs.msg import Float64MultiArray
+
+from .ros_common import DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS, spin_main
+
+# topic -> (type, QoS of its publisher): transient-local topics are subscribed so, to get their history too
+TOPICS = {
+    "/imu": (Imu, STREAM_QOS), "/magnetic_field": (MagneticField, STREAM_QOS),
+    "/velocity": (Vector3Stamped, STREAM_QOS), "/goal_compass": (Vector3Stamped, STREAM_QOS),
+    "/cmd_vel": (TwistStamped, STREAM_QOS), "/sim_bridge/executed_cmd_vel": (TwistStamped, HISTORY_QOS),
+    "/transitions": (Float64MultiArray, HISTORY_QOS), "/policy_updates": (Float64MultiArray, LATCHED_QOS),
+    "/reward": (Vector3Stamped, HISTORY_QOS), "/diagnostics": (DiagnosticArray, DIAGNOSTICS_QOS),
+    "/clock": (Clock, STREAM_QOS),
+}
+
+
+def ros_type_name(msg_type) -> str:
+    """'sensor_msgs/msg/Imu' for sensor_msgs.msg.Imu, the name rosbag2 stores."""
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+
+
+def free_bag_path(path: Path) -> Path:
+    if not path.exists():
+        return path
+    n = 1
+    while path.with_name(f"{path.name}_{n}").exists():
+        n += 1
+    return path.with_name(f"{path.name}_{n}")
+
+
+class Recorder(Node):
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self.declare_parameter("bag", "bag", ParameterDescriptor(description="bag directory (must not exist)"))
+        self.path = free_bag_path(Path(self.get_parameter("bag").value))
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.counts = dict.fromkeys(TOPICS, 0)
+        for topic, (msg_type, qos) in TOPICS.items():
+            connection = self.writer.add_connection(topic, ros_type_name(msg_type), typestore=typestore)
+            self.create_subscription(msg_type, topic, self._writer_for(topic, connection), qos, raw=True)
+        self.get_logger().info(f"recording {len(TOPICS)} topics to {self.path}")
+
+    def _writer_for(self, topic: str, connection):
+        def write(data: bytes) -> None:
+            self.writer.write(connection, time.time_ns(), data)
+            self.counts[topic] += 1
+        return write
+
+    def destroy_node(self) -> None:
+        self.writer.close()  # writes metadata.yaml: without it the bag does not open
+        self.get_logger().info(f"bag closed: {self.path}, {sum(self.counts.values())} messages")
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    return spin_main(lambda argv: Recorder(), args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
