@@ -533,3 +533,48 @@ def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
         bringup.kill()
     assert bringup.returncode == 3, err
     assert "sim_bridge exited with 3" in err and "for ~/reset (from the learner) at the end of episode" in err
+
+
+def run_bringup_beside(args, probe_domain, act, timeout=240):
+    """Run bringup while ``act(node)`` (called every probe spin) plays another node on its domain."""
+    bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    try:
+        with probe_node(probe_domain, "intruder") as (node, spin_until):
+            step = act(node)
+            spin_until(lambda: step() or bringup.poll() is not None, timeout)
+        output = bringup.communicate(timeout=60)[0]
+    finally:
+        bringup.kill()
+    return bringup.returncode, output
+
+
+def test_a_foreign_cmd_vel_publisher_is_refused_counted_and_reported_while_the_run_completes(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from dpo_ros.nodes.ros_common import DIAGNOSTICS_QOS
+
+    out, domain = tmp_path / "run", new_domain()
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
+            "--domain-id", str(domain), *[a for s in SMALL for a in ("--set", s)]]
+    reported = []
+
+    def attack(node):
+        cmd = node.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
+        # answer every observation first, with full throttle: executed even once, θ or the audit would differ
+        node.create_subscription(Vector3Stamped, "goal_compass", lambda m: cmd.publish(
+            fill_command(TwistStamped(), (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) // DT_NS,
+                         [1.0, 1.0], DT_NS)), STREAM_QOS)
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: reported.extend(
+            s for s in m.status if s.name == "sim_bridge" and "other than the controller" in s.message),
+            DIAGNOSTICS_QOS)
+        return lambda: False
+
+    code, output = run_bringup_beside(args, domain, attack)
+    assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
+    assert json.loads((out / "thetas_seed0.json").read_text()) == offline_thetas(3)
+    refused = [int({v.key: v.value for v in s.values}["foreign commands refused"]) for s in reported]
+    assert refused and max(refused) > 100 and reported[-1].level == b"\x01"  # WARN
+    assert "refused a cmd_vel command from /intruder" in (out / "logs" / "sim_bridge.log").read_text()
+    from dpo_ros.bag_audit import audit_bag
+    bag = audit_bag(out / "bag")
+    assert bag["random_actions"] == 0 and bag["cmd_vel_not_executed"] > 100
