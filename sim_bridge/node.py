@@ -208,7 +208,7 @@ class SimBridge(Node):
         if self.holding:
             return (f"waited {waited:.1f} s for ~/reset (from the learner) at the end of episode {self.episode}, "
                     f"step {self.step}")
-        return (f"waited {waited:.1f} s for the command of step {self.step} on cmd_vel from /{self.controller} "
+        return (f"waited {waited:.1f} s for the command of step {self.step} on cmd_vel from {self.controller} "
                 f"({self.commands_seen} commands executed, {self.foreign_commands} foreign and "
                 f"{self.rejected_commands} malformed refused)")
 

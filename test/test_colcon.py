@@ -8,10 +8,10 @@ from pathlib import Path
 from dpo_ros.ros_run import find_executable, package_env
 
 ROOT = Path(__file__).resolve().parents[1]
-EXECUTABLES = ("sim_bridge", "controller", "learner")
+EXECUTABLES = ("sim_bridge", "controller", "learner", "recorder")
 
 
-def test_colcon_build_installs_the_three_executables_found_through_the_ament_index(tmp_path):
+def test_colcon_build_installs_the_executables_found_through_the_ament_index(tmp_path):
     colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
     assert colcon, "colcon not installed (requirements-ros.txt)"
     build = subprocess.run([colcon, "build", "--base-paths", str(ROOT), "--build-base", "build",

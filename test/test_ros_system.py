@@ -187,7 +187,8 @@ def get_theta(node, spin_until):
 @pytest.fixture
 def controller(tmp_path):
     domain = new_domain()
-    proc = start_active_controller({"max_theta_step": 0.5}, domain, tmp_path / "controller.log")
+    proc = start_active_controller({"max_theta_step": 0.5, "sim_node": "test_probe"}, domain,
+                                   tmp_path / "controller.log")
     yield domain
     stop(proc)
 
@@ -339,7 +340,8 @@ def test_controller_diagnostics_warn_on_a_rejected_theta_and_error_on_stale_data
     from diagnostic_msgs.msg import DiagnosticStatus as Status
 
     domain = new_domain()
-    proc = start_active_controller({"max_theta_step": 0.5, "stale_timeout": 0.5}, domain, tmp_path / "c.log")
+    proc = start_active_controller({"max_theta_step": 0.5, "stale_timeout": 0.5, "sim_node": "test_probe"}, domain,
+                                   tmp_path / "c.log")
     try:
         with probe_node(domain) as (node, spin_until):
             ok = diagnostics_of(node, spin_until, "controller", lambda s: True)
@@ -378,7 +380,7 @@ def test_controller_lifecycle_holds_when_inactive_and_drives_when_active(tmp_pat
     from dpo_ros.lifecycle_manager import bring_down, change_state, get_state
 
     domain = new_domain()
-    proc = start("dpo_ros.nodes.controller", {}, domain, tmp_path / "controller.log")
+    proc = start("dpo_ros.nodes.controller", {"sim_node": "test_probe"}, domain, tmp_path / "controller.log")
     try:
         with session(domain, "test_probe") as probe:
             node, spin_until = probe.node, probe.spin_until
@@ -578,3 +580,63 @@ def test_a_foreign_cmd_vel_publisher_is_refused_counted_and_reported_while_the_r
     from dpo_ros.bag_audit import audit_bag
     bag = audit_bag(out / "bag")
     assert bag["random_actions"] == 0 and bag["cmd_vel_not_executed"] > 100
+
+
+def test_fuzzed_topics_leave_every_node_up_and_nothing_wrong_recorded(tmp_path):
+    """Garbage on every topic sim_bridge and controller subscribe to, during a run: NaN, off-grid, past, future
+    and duplicate stamps, truncated bytes, a burst. The run completes bit-identical, both audits clean."""
+    from rosgraph_msgs.msg import Clock
+
+    out, domain = tmp_path / "run", new_domain()
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
+            "--domain-id", str(domain), *[a for s in SMALL for a in ("--set", s)]]
+    sent = {"n": 0}
+
+    def fuzz(node):
+        pubs = {topic: node.create_publisher(t, topic, STREAM_QOS) for t, topic in (
+            (Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
+            (Vector3Stamped, "goal_compass"), (TwistStamped, "cmd_vel"))}
+        clock = node.create_publisher(Clock, "/clock", STREAM_QOS)
+        seen = []  # real steps from the (unfuzzed) reward topic, every 4th: enough garbage, the run still quick
+        node.create_subscription(Vector3Stamped, "reward", lambda m: seen.append(m.header.stamp)
+                                 if (m.header.stamp.nanosec // DT_NS) % 4 == 0 else None, HISTORY_QOS)
+
+        def barrage(stamp, value):
+            imu, mag, vel, compass = Imu(), MagneticField(), Vector3Stamped(), Vector3Stamped()
+            twist = fill_command(TwistStamped(), 0, [value, value], DT_NS)
+            for msg in (imu, mag, vel, compass, twist):
+                msg.header.stamp = stamp
+            imu.angular_velocity.z = mag.magnetic_field.x = vel.vector.x = compass.vector.x = value
+            for topic, msg in zip(pubs, (imu, mag, vel, compass, twist)):
+                pubs[topic].publish(msg)
+                pubs[topic].publish(b"\x00\x01\x00\x00\x07")  # truncated CDR: wrong size for the type
+            clock.publish(Clock(clock=stamp))
+            sent["n"] += 1
+
+        def step():
+            while seen:  # each real observation gets a duplicate stamp, a past and a future one, NaN and huge
+                real = seen.pop()
+                barrage(real, float("nan"))
+                past, future = type(real)(sec=real.sec, nanosec=real.nanosec), type(real)(sec=real.sec + 1,
+                                                                                         nanosec=real.nanosec)
+                past.sec = max(0, real.sec - 1)
+                barrage(past, 1e300)
+                barrage(future, -1.0)
+                off_grid = type(real)(sec=real.sec, nanosec=(real.nanosec + 7) % 10**9)
+                barrage(off_grid, 0.5)
+                if not sent.get("burst") and sent["n"] > 200:
+                    sent["burst"] = True
+                    for _ in range(300):  # a burst, more than a KEEP_LAST history of 50 holds
+                        barrage(real, 0.25)
+            return False
+        return step
+
+    code, output = run_bringup_beside(args, domain, fuzz)
+    assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
+    assert sent["n"] > 500 and sent["burst"]
+    assert json.loads((out / "thetas_seed0.json").read_text()) == offline_thetas(3)
+    from dpo_ros.bag_audit import audit_bag
+    assert audit_bag(out / "bag")["random_actions"] == 0
+    logs = {name: (out / "logs" / f"{name}.log").read_text() for name in ("sim_bridge", "controller")}
+    assert "refused a cmd_vel command from /intruder" in logs["sim_bridge"]
+    assert "data from /intruder: only /sim_bridge feeds the controller" in logs["controller"]

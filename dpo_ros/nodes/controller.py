@@ -34,6 +34,7 @@ from std_msgs.msg import Float64MultiArray
 from ..core import LinearPolicy
 from ..experiments.setups import load_factory_theta
 from .observation_assembler import ObservationAssembler, observation_or_none, readings_of
+from .publisher_identity import IdentifiedSubscription
 from .health import controller_health
 from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS,
                          diagnostic_array, spin_main, stamp_ns)
@@ -56,12 +57,15 @@ class Controller(LifecycleNode):
         self.declare_parameter("stale_timeout", 0.5, ParameterDescriptor(
             description="wall seconds without a complete observation before commanding zero"))
         self.declare_parameter("dt", 0.02, ParameterDescriptor(read_only=True, description="control step (s)"))
+        self.declare_parameter("sim_node", "sim_bridge", ParameterDescriptor(
+            read_only=True, description="the only node whose sensor data the controller acts on"))
         self.policy = LinearPolicy(COLS, -np.ones(ROWS), np.ones(ROWS))
         initial, reason = validate_theta(self.get_parameter("theta").value, np.zeros((ROWS, COLS)), np.inf)
         if initial is None:
             raise ValueError(f"initial theta rejected: {reason}")
         self.theta, self.pending, self.version = initial, None, 0
         self.dt_ns = int(round(self.get_parameter("dt").value * 1e9))
+        self.sim = f"/{self.get_parameter('sim_node').value}"
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
@@ -69,7 +73,7 @@ class Controller(LifecycleNode):
         self.configured = False
         self.stopped = False  # commanding zero because of stale or invalid data
         self.last_step = None  # no observation yet
-        self.safety_stops = self.rejected_updates = 0
+        self.safety_stops = self.rejected_updates = self.foreign_messages = 0
         self.last_rejection = None  # reason of the latest θ request, cleared by an accepted one
         self.finished = False  # spin_main's loop ends after the shutdown transition
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
@@ -79,7 +83,7 @@ class Controller(LifecycleNode):
     # -- lifecycle --------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.assembler = ObservationAssembler()
-        self.subscriptions_ = [self.create_subscription(msg_type, topic, self._sensor_callback(topic), STREAM_QOS)
+        self.subscriptions_ = [IdentifiedSubscription(self, msg_type, topic, STREAM_QOS, self._sensor_callback(topic))
                                for msg_type, topic in ((Imu, "imu"), (MagneticField, "magnetic_field"),
                                                        (Vector3Stamped, "velocity"), (Vector3Stamped, "goal_compass"))]
         self.pub_cmd = self.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
@@ -116,7 +120,7 @@ class Controller(LifecycleNode):
 
     def _release(self) -> None:
         for sub in self.subscriptions_:
-            self.destroy_subscription(sub)
+            sub.destroy()
         for pub in (self.pub_cmd, self.pub_transition, self.pub_update):
             self.destroy_publisher(pub)
         self.destroy_timer(self.watchdog)
@@ -161,7 +165,14 @@ class Controller(LifecycleNode):
 
     # -- sensors ----------------------------------------------------------
     def _sensor_callback(self, source: str):
-        return lambda msg: self._add(source, msg.header.stamp, readings_of(source, msg))
+        def on_sensor(msg, publisher) -> None:
+            if publisher != self.sim:
+                self.foreign_messages += 1
+                self.get_logger().error(f"refused {source} data from {publisher or 'an unnamed node'}: only "
+                                        f"{self.sim} feeds the controller", throttle_duration_sec=1.0)
+                return
+            self._add(source, msg.header.stamp, readings_of(source, msg))
+        return on_sensor
 
     def _add(self, source: str, header_stamp, readings: dict) -> None:
         complete = self.assembler.add(source, stamp_ns(header_stamp), readings)
@@ -198,6 +209,7 @@ class Controller(LifecycleNode):
             state="active" if self.active else "inactive" if self.configured else "unconfigured",
             version=self.version, safety_stops=self.safety_stops, stopped=self.stopped,
             rejected_updates=self.rejected_updates, last_rejection=self.last_rejection,
+            foreign_messages=self.foreign_messages,
             data_age=None if self.last_step is None else time.monotonic() - self.last_data)
         self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
 

@@ -23,9 +23,9 @@ class Health:
 
 
 def controller_health(*, state: str, version: int, safety_stops: int, stopped: bool, rejected_updates: int,
-                      last_rejection: Optional[str], data_age: Optional[float]) -> Health:
+                      last_rejection: Optional[str], data_age: Optional[float], foreign_messages: int = 0) -> Health:
     values = {"lifecycle state": state, "policy version": version, "safety stops": safety_stops,
-              "rejected updates": rejected_updates,
+              "rejected updates": rejected_updates, "foreign sensor messages refused": foreign_messages,
               "data age (s)": "no data yet" if data_age is None else f"{data_age:.3f}"}
     if stopped:
         level, message = ERROR, f"safety stop: commanding zero, no valid sensor data for {data_age:.2f} s"
@@ -33,6 +33,8 @@ def controller_health(*, state: str, version: int, safety_stops: int, stopped: b
         level, message = WARN, f"{state}: holding (commanding zero)"
     elif last_rejection:
         level, message = WARN, f"last θ update rejected: {last_rejection}"
+    elif foreign_messages:
+        level, message = WARN, f"refused {foreign_messages} sensor message(s) from nodes other than the simulator"
     elif data_age is None:
         level, message = OK, f"policy version {version} in force, waiting for the first observation"
     else:

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Callable, Optional
 
 import rclpy
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.serialization import deserialize_message
 from rclpy.type_support import check_is_valid_msg_type
@@ -75,8 +76,13 @@ class IdentifiedSubscription:
         self.node, self.msg_type, self.callback = node, msg_type, callback
         self.rcl, rcutils = _libraries()
         check_is_valid_msg_type(msg_type)  # also loads its type support, as create_subscription does
-        self.handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
+        # KEEP_ALL: on an unkeyed topic every writer shares the reader's history, so with KEEP_LAST a flood
+        # from any node would evict the legitimate message of the step and stall lockstep.
+        reader_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=qos.reliability,
+                                durability=qos.durability)
+        self.handle = _rclpy.Subscription(node.handle, msg_type, topic, reader_qos.get_c_qos_profile())
         self.topic = self.handle.get_topic_name()
+        self.undecodable = 0  # messages that do not deserialize (truncated, foreign layout): dropped, counted
         self.names: dict[bytes, str] = {}
         self.waiting: list[tuple[float, object, bytes]] = []  # (deadline, msg, gid), in arrival order
         self.buffer = _Bytes()
@@ -94,8 +100,12 @@ class IdentifiedSubscription:
                                                        ctypes.byref(self.info), None) == RCL_RET_OK:
                 data = ctypes.string_at(self.buffer.buffer, self.buffer.buffer_length)
                 gid = bytes(self.info.publisher_gid.data)
-                self.waiting.append((time.monotonic() + IDENTIFY_WITHIN_S, deserialize_message(data, self.msg_type),
-                                     gid))
+                try:
+                    msg = deserialize_message(data, self.msg_type)
+                except Exception:  # noqa: BLE001 - rclpy raises a bare RuntimeError; the node must stay up
+                    self.undecodable += 1
+                    continue
+                self.waiting.append((time.monotonic() + IDENTIFY_WITHIN_S, msg, gid))
         # In arrival order: a message whose publisher the graph does not name yet (a node that just started)
         # holds back the ones behind it until it is named or its deadline passes.
         while self.waiting:
