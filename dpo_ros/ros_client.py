@@ -17,8 +17,8 @@ class NodeMissing(RuntimeError):
 
 
 class Session:
-    def __init__(self, node, executor, domain_id: int) -> None:
-        self.node, self.executor, self.domain_id = node, executor, domain_id
+    def __init__(self, node, executor, domain_id: int, call_timeout: float) -> None:
+        self.node, self.executor, self.domain_id, self.call_timeout = node, executor, domain_id, call_timeout
         self._clients = {}
 
     def spin_until(self, predicate, timeout: float = 20.0) -> bool:
@@ -29,8 +29,9 @@ class Session:
             self.executor.spin_once(timeout_sec=0.05)
         return predicate()
 
-    def call(self, srv_type, service: str, request, timeout: float = 20.0):
+    def call(self, srv_type, service: str, request, timeout: float | None = None):
         """The response of ``service``; NodeMissing if it is not offered or does not answer within ``timeout``."""
+        timeout = self.call_timeout if timeout is None else timeout
         client = self._clients.get(service)
         if client is None:
             client = self._clients[service] = self.node.create_client(srv_type, service)
@@ -49,7 +50,7 @@ class Session:
 
 
 @contextmanager
-def session(domain_id: int, name: str):
+def session(domain_id: int, name: str, call_timeout: float = 20.0):
     """A Session on ``domain_id``, loopback discovery only (like every node bringup starts)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -62,7 +63,7 @@ def session(domain_id: int, name: str):
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
-        yield Session(node, executor, domain_id)
+        yield Session(node, executor, domain_id, call_timeout)
     finally:
         executor.shutdown()
         node.destroy_node()
