@@ -48,24 +48,27 @@ def build_config(args) -> dict:
 
 
 def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float,
-                  wait_timeout: float = 60.0) -> dict[str, list[str]]:
+                  wait_timeout: float = 60.0, record: bool = True) -> dict[str, list[str]]:
     py = [sys.executable, "-m"]
     episodic = config["batch"]["mode"] == "episodic"
     hold = config["batch"]["steps"] if episodic and mode == "lockstep" else 0
     world = [arg for key in WORLD_KEYS for arg in ("-p", f"{key}:={json.dumps(config['env'][key])}")]
     theta = robot_theta0(config["policy"]["theta0"]).ravel().tolist()
     dt = 0.002 * config["env"]["frame_skip"]
-    return {  # start order
+    commands = {  # start order
         "recorder": py + ["dpo_ros.nodes.recorder", "--ros-args", "-p", f"bag:={run_dir / 'bag'}"],
         "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true",
                             "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}"],
         "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
                             "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}",
                             "-p", f"wait_timeout:={float(wait_timeout)}",
-                            "-p", "wait_for_subscribers:=2", *world],  # the controller and the recorder
+                            "-p", f"wait_for_subscribers:={2 if record else 1}", *world],  # controller, recorder
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true",
                          "-p", f"run_dir:={run_dir}"],
     }
+    if not record:
+        del commands["recorder"]
+    return commands
 
 
 def ros_environment(domain_id: int) -> dict:
@@ -158,7 +161,7 @@ def run(args) -> int:
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     env = ros_environment(args.domain_id)
-    commands = node_commands(config, out, args.mode, args.realtime_factor, args.wait_timeout)
+    commands = node_commands(config, out, args.mode, args.realtime_factor, args.wait_timeout, not args.no_recorder)
     with session(args.domain_id, "bringup") as manager:
         clash = sorted(manager.node_names(DISCOVERY_S) & {f"/{name}" for name in commands})
         if clash:
@@ -209,6 +212,8 @@ def main(argv=None) -> int:
     parser.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     parser.add_argument("--batch-mode", choices=["episodic", "continuous"], default="episodic")
     parser.add_argument("--realtime-factor", type=float, default=1.0)
+    parser.add_argument("--no-recorder", action="store_true",
+                        help="no rosbag2 bag (RUN_DIR/bag): only to measure what recording costs")
     parser.add_argument("--wait-timeout", type=float, default=60.0,
                         help="lockstep: seconds the simulator waits for a command or a reset before the run fails")
     parser.add_argument("--domain-id", type=int, default=1 + os.getpid() % 100,

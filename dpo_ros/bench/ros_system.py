@@ -16,7 +16,7 @@ import numpy as np
 from .ros_pingpong import measure_pingpong
 
 
-def lockstep_steps_per_second(domain_id: int, steps: int = 200, episodes: int = 10) -> float:
+def lockstep_steps_per_second(domain_id: int, steps: int = 200, episodes: int = 10, record: bool = True) -> float:
     """Rate of the collection phase of the second DPO iteration over ROS (episodes × steps lockstep steps).
 
     Not the first: its clock starts when the learner starts, so it would include discovery and the
@@ -26,23 +26,39 @@ def lockstep_steps_per_second(domain_id: int, steps: int = 200, episodes: int = 
         out = Path(tmp) / "run"
         cmd = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "2", "--out", str(out),
                "--domain-id", str(domain_id), "--set", f"batch.steps={steps}", "--set", f"batch.episodes={episodes}",
-               "--set", "reference.episodes=1"]
+               "--set", "reference.episodes=1"] + ([] if record else ["--no-recorder"])
         subprocess.run(cmd, check=True, capture_output=True, timeout=900)
         state = json.loads((out / "state.json").read_text())
         return steps * episodes / state["history"]["sample_seconds"][1]
+
+
+def recorder_cost(domain_id: int, pairs: int = 2) -> dict:
+    """Lockstep steps/s with and without the recorder, in interleaved pairs (the machine's load drifts)."""
+    rates = {"with": [], "without": []}
+    for i in range(pairs):
+        rates["without"].append(lockstep_steps_per_second(domain_id + 2 * i, record=False))
+        rates["with"].append(lockstep_steps_per_second(domain_id + 2 * i + 1, record=True))
+    with_, without = float(np.median(rates["with"])), float(np.median(rates["without"]))
+    return {"with_recorder_steps_per_s": with_, "without_recorder_steps_per_s": without,
+            "recorder_cost": 1 - with_ / without, "pairs": rates}
 
 
 def realtime_latency(domain_id: int, seconds: float = 10.0) -> dict:
     """Wall time from a sensor message of step k reaching a probe to the command for step k reaching it."""
     from dpo_ros.bringup import ros_environment
 
+    from dpo_ros.lifecycle_manager import bring_up
+    from dpo_ros.ros_client import session
+
     env = ros_environment(domain_id)
     py = [sys.executable, "-m"]
-    procs = [subprocess.Popen(py + ["sim_bridge.node", "--ros-args", "-p", "mode:=realtime", "-p",
-                                    "compass_offset_deg:=20.0"], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL),
-             subprocess.Popen(py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true"], env=env,
+    procs = [subprocess.Popen(py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true"], env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    with session(domain_id, "bench_lifecycle_manager") as manager:
+        bring_up(manager, ["/controller"], timeout=30.0)
+    procs.append(subprocess.Popen(py + ["sim_bridge.node", "--ros-args", "-p", "mode:=realtime", "-p",
+                                        "compass_offset_deg:=20.0"], env=env, stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL))
     try:
         return _probe_latency(domain_id, seconds)
     finally:
@@ -94,8 +110,13 @@ def run(domain_id: int = 90) -> dict:
     pingpong = measure_pingpong(2000, domain_id)
     lockstep = lockstep_steps_per_second(domain_id + 1)
     latency = realtime_latency(domain_id + 2)
+    recording = recorder_cost(domain_id + 3)
     print(f"ros: lockstep {lockstep:.0f} control steps/s through sim_bridge → controller → sim_bridge (+ learner) vs "
           f"bare rclpy ping-pong {pingpong:.0f} round trips/s in the same run: ratio {lockstep / pingpong:.2f}; "
           f"realtime sensor→command latency median {latency['median_ms']:.2f} ms, p99 {latency['p99_ms']:.2f} ms "
           f"({latency['samples']} steps)", flush=True)
-    return {"lockstep_steps_per_s": lockstep, "pingpong_per_s": pingpong, "ratio": lockstep / pingpong, **latency}
+    print(f"ros: recorder cost: lockstep {recording['with_recorder_steps_per_s']:.0f} steps/s with the recorder vs "
+          f"{recording['without_recorder_steps_per_s']:.0f} without (medians of {len(recording['pairs']['with'])} "
+          f"interleaved pairs: {recording['pairs']}), {100 * recording['recorder_cost']:.1f} % slower", flush=True)
+    return {"lockstep_steps_per_s": lockstep, "pingpong_per_s": pingpong, "ratio": lockstep / pingpong, **latency,
+            **recording}
