@@ -13,12 +13,15 @@ sim_bridge:
     placement_extent: 2.0
     goal_min_distance: 0.4
     compass_offset_deg: 20.0  # the fault; change it at run time with set_parameters
+    wait_timeout: 60.0        # lockstep: seconds to wait for a command or a reset before failing (0: forever)
+    controller_node: controller  # the only node whose cmd_vel is executed
 controller:
   ros__parameters:
     use_sim_time: true
     max_theta_step: 1.0       # largest |θ'_ij − θ_ij| one update may make
     stale_timeout: 0.5        # wall seconds without sensor data before commanding zero
     dt: 0.02                  # control step of the sim (frame_skip × 2 ms)
+    sim_node: sim_bridge      # the only node whose sensor data is acted on
     # theta: defaults to config/robot_factory_policy.yaml (2 × 9, row-major)
 learner:
   ros__parameters:

@@ -169,7 +169,9 @@ def run(args) -> int:
                   "another --domain-id", file=sys.stderr, flush=True)
             return 2
         print(f"robot-adaptation over ROS 2 ({args.mode}, {config['batch']['mode']}), seed {config['seed']}, "
-              f"{config['iterations']} iterations, domain {args.domain_id} -> {out}", flush=True)
+              f"{config['iterations']} iterations, domain {args.domain_id} -> {out}\n"
+              f"operate it with: python -m dpo_ros.ctl --domain-id {args.domain_id} status | hold | release | "
+              "fault DEG | param get|set NODE NAME [VALUE]", flush=True)
         processes = {}
         started = time.monotonic()
         try:
@@ -196,7 +198,8 @@ def _report(out: Path, seconds: float) -> int:
     s, audit = summary["summary"], summary["audit"]
     print(f"done in {seconds:.0f} s: final return {s['return_final']:.3f}, recovery {s['recovery']:.2f}; audit: "
           f"{audit['commands_checked']} commands, {audit['mismatches']} mismatches, {audit['random_actions']} random "
-          f"actions; results in {out}: summary.json, audit.json, figure.png", flush=True)
+          f"actions; results in {out}: summary.json, audit.json, figure.png, logs/, bag/ (rosbag2, MCAP: "
+          f"python -m dpo_ros.audit --bag {out / 'bag'})", flush=True)
     return 0 if audit["random_actions"] == 0 else 1
 
 
