@@ -44,7 +44,7 @@ from sim_bridge.world import World, WorldConfig
 
 MODES = ("lockstep", "realtime")
 STALLED_EXIT_CODE = 3
-STARTUP_REPUBLISH_S = 0.5  # until the first command: subscribers may not have matched yet
+REPUBLISH_S = 0.5  # lockstep: resend the step's observation when its command is this late (lost or unmatched)
 
 
 class SimBridge(Node):
@@ -165,17 +165,18 @@ class SimBridge(Node):
         if min(pub.get_subscription_count() for pub in self.sensor_pubs) < self.wait_for_subscribers:
             return
         self._startup_timer.cancel()
+        self.waiting_since = time.monotonic()
         self._publish(reward=0.0)
         if self.mode == "realtime":
             self.create_timer(self.dt_ns / 1e9 / self.realtime_factor, self._realtime_tick)
         else:
-            self._startup_timer = self.create_timer(STARTUP_REPUBLISH_S, self._republish_until_commanded)
+            self.create_timer(REPUBLISH_S, self._republish_while_waiting)
 
-    def _republish_until_commanded(self) -> None:
-        if self.commands_seen:
-            self._startup_timer.cancel()
-            return
-        self._publish(reward=0.0)
+    def _republish_while_waiting(self) -> None:
+        """A command can be lost before the controller's writer has matched the simulator's reader (the first
+        step) and to nothing else on a reliable stream; the controller answers a repeated observation again."""
+        if not self.holding and time.monotonic() - self.waiting_since >= REPUBLISH_S:
+            self._publish(reward=self.last_reward)
 
     def _realtime_tick(self) -> None:
         self._advance()
@@ -227,6 +228,7 @@ class SimBridge(Node):
             self.finished, self.exit_code = True, STALLED_EXIT_CODE
 
     def _publish(self, reward: float) -> None:
+        self.last_reward = reward
         t = stamp(*step_to_time(self.step, self.dt_ns))
         # Sensors first: they are the controller's critical path in lockstep; reward and clock feed the learner.
         for pub, msg in zip(self.sensor_pubs, sensor_messages(self.world.sensor_readings(), t)):

@@ -299,15 +299,10 @@ def publish_sensors(node, pubs, step, gyro_z=0.1):
 
 def test_controller_stops_on_nan_sensor_data_and_resumes(controller):
     with probe_node(controller) as (node, spin_until):
-        commands, transitions = {}, {}
+        commands = {}
         node.create_subscription(TwistStamped, "cmd_vel", lambda m: commands.setdefault(
             decode_command(m, DT_NS)[0], decode_command(m, DT_NS)[1]), STREAM_QOS)
-        node.create_subscription(Float64MultiArray, "transitions",
-                                 lambda m: transitions.setdefault(int(m.data[0]), list(m.data)), HISTORY_QOS)
-        pubs = [node.create_publisher(t, n, STREAM_QOS) for t, n in
-                ((Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
-                 (Vector3Stamped, "goal_compass"))]
-        assert spin_until(lambda: all(p.get_subscription_count() for p in pubs))
+        pubs, transitions = sensor_rig(node, spin_until)
         publish_sensors(node, pubs, 5, gyro_z=float("nan"))
         assert spin_until(lambda: 5 in commands)
         assert list(commands[5]) == [0.0, 0.0]

@@ -166,3 +166,15 @@ def test_run_store_round_trips_and_writes_atomically(tmp_path):
     assert not list(tmp_path.rglob(".*.tmp"))
     with pytest.raises(ValueError, match="lacks"):
         store.save_episode(0, 8, {"steps": np.arange(3)})
+
+
+def test_a_resumed_run_records_beside_its_earlier_bags(tmp_path):
+    from dpo_ros.nodes.recorder import free_bag_path, ros_type_name
+    from sensor_msgs.msg import Imu
+
+    assert free_bag_path(tmp_path / "bag") == tmp_path / "bag"
+    (tmp_path / "bag").mkdir()
+    assert free_bag_path(tmp_path / "bag") == tmp_path / "bag_1"
+    (tmp_path / "bag_1").mkdir()
+    assert free_bag_path(tmp_path / "bag") == tmp_path / "bag_2"
+    assert ros_type_name(Imu) == "sensor_msgs/msg/Imu"

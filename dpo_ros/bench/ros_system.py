@@ -27,7 +27,9 @@ def lockstep_steps_per_second(domain_id: int, steps: int = 200, episodes: int = 
         cmd = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "2", "--out", str(out),
                "--domain-id", str(domain_id), "--set", f"batch.steps={steps}", "--set", f"batch.episodes={episodes}",
                "--set", "reference.episodes=1"] + ([] if record else ["--no-recorder"])
-        subprocess.run(cmd, check=True, capture_output=True, timeout=900)
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+        if done.returncode:
+            raise RuntimeError(f"bringup failed ({done.returncode}): {done.stderr[-2000:]}")
         state = json.loads((out / "state.json").read_text())
         return steps * episodes / state["history"]["sample_seconds"][1]
 

@@ -91,7 +91,7 @@ class Controller(LifecycleNode):
         self.pub_update = self.create_publisher(Float64MultiArray, "policy_updates", LATCHED_QOS)
         self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
         self.last_data = time.monotonic()
-        self.last_step, self.stopped = None, False
+        self.last_step, self.stopped, self.last_command = None, False, None
         self.watchdog = self.create_timer(0.05, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.configured = True
         self.get_logger().info("configured: inactive, holding (commanding zero)")
@@ -175,7 +175,12 @@ class Controller(LifecycleNode):
         return on_sensor
 
     def _add(self, source: str, header_stamp, readings: dict) -> None:
-        complete = self.assembler.add(source, stamp_ns(header_stamp), readings)
+        t_ns = stamp_ns(header_stamp)
+        if source == "goal_compass" and self.last_command is not None and t_ns == stamp_ns(
+                self.last_command.header.stamp):
+            self.pub_cmd.publish(self.last_command)  # the simulator repeated the step: the answer was lost
+            return
+        complete = self.assembler.add(source, t_ns, readings)
         if complete is None:
             return
         t_ns, all_readings = complete
@@ -189,11 +194,11 @@ class Controller(LifecycleNode):
             self.stopped = False
             self.get_logger().info(f"valid sensor data again at step {step}: policy resumes")
         if not self.active:
-            self.pub_cmd.publish(fill_command(TwistStamped(), step, np.zeros(ROWS), self.dt_ns))  # hold
+            self._command(step, np.zeros(ROWS))  # hold
             return
         self._apply_pending()
         action = self.policy.act(self.theta, observation[None, :])[0]
-        self.pub_cmd.publish(fill_command(TwistStamped(), step, action, self.dt_ns))
+        self._command(step, action)
         self.pub_transition.publish(Float64MultiArray(data=encode_transition(step, self.version, observation, action)))
 
     # -- safety -----------------------------------------------------------
@@ -202,7 +207,11 @@ class Controller(LifecycleNode):
         if not self.stopped:
             self.get_logger().warn(f"{why}; commanding zero until valid data returns")
         self.stopped = True
-        self.pub_cmd.publish(fill_command(TwistStamped(), step, np.zeros(ROWS), self.dt_ns))
+        self._command(step, np.zeros(ROWS))
+
+    def _command(self, step: int, action: np.ndarray) -> None:
+        self.last_command = fill_command(TwistStamped(), step, action, self.dt_ns)
+        self.pub_cmd.publish(self.last_command)
 
     def _report(self) -> None:
         health = controller_health(

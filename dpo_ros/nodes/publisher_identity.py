@@ -51,7 +51,7 @@ class _Bytes(ctypes.Structure):  # rcutils_uint8_array_t = rmw_serialized_messag
 
 
 DRAIN_PERIOD_S = 0.01
-IDENTIFY_WITHIN_S = 2.0  # how long a message waits for the graph to name its publisher before it goes as None
+IDENTIFY_WITHIN_S = 10.0  # how long a message waits for the graph to name its publisher before it goes as None
 
 
 def _libraries():
