@@ -223,9 +223,11 @@ class SimBridge(Node):
                             rejected_commands=self.rejected_commands, foreign_commands=self.foreign_commands,
                             waiting_for=waiting_for)
         self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
-        if waiting_for:
+        if waiting_for and self.exit_code == STALLED_EXIT_CODE:
+            self.finished = True  # one period after the ERROR went out, so that it reaches its subscribers
+        elif waiting_for:
             self.get_logger().fatal(f"stalled: {waiting_for}; giving up")
-            self.finished, self.exit_code = True, STALLED_EXIT_CODE
+            self.exit_code = STALLED_EXIT_CODE
 
     def _publish(self, reward: float) -> None:
         self.last_reward = reward

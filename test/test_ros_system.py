@@ -358,14 +358,16 @@ def test_sim_that_waits_too_long_says_for_what_and_exits(tmp_path):
     from diagnostic_msgs.msg import DiagnosticStatus as Status
 
     domain, log = new_domain(), tmp_path / "sim.log"
-    proc = start("sim_bridge.node", {"mode": "lockstep", "wait_timeout": 1.0}, domain, log)
+    proc = None
     try:
-        with probe_node(domain) as (node, spin_until):
+        with probe_node(domain) as (node, spin_until):  # listening before the sim starts: it ends 1 s later
+            proc = start("sim_bridge.node", {"mode": "lockstep", "wait_timeout": 1.0}, domain, log)
             error = diagnostics_of(node, spin_until, "sim_bridge", lambda s: s.level == Status.ERROR)
             assert "stalled: waited" in error.message and "command of step 0 on cmd_vel from /controller" in error.message
         assert proc.wait(20) == 3
     finally:
-        stop(proc)
+        if proc is not None:
+            stop(proc)
     assert "[FATAL]" in log.read_text() and "for the command of step 0 on cmd_vel from /controller" in log.read_text()
 
 
@@ -515,13 +517,16 @@ def test_bringup_refuses_a_domain_with_nodes_of_the_same_names(tmp_path):
 
 def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
     args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "50", "--out",
-            str(tmp_path / "run"), "--domain-id", str(new_domain()), "--wait-timeout", "2",
+            str(tmp_path / "run"), "--domain-id", str(new_domain()), "--wait-timeout", "5",
             *[a for s in SMALL for a in ("--set", s)]]
     bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
+        lines = []
         for line in bringup.stdout:
+            lines.append(line)
             if line.startswith("iter    1/"):
                 break
+        assert lines and lines[-1].startswith("iter    1/"), "".join(lines) + bringup.stderr.read()
         (learner,) = [pid for pid in children_of(bringup.pid)
                       if b"dpo_ros.nodes.learner" in Path(f"/proc/{pid}/cmdline").read_bytes()]
         os.kill(learner, signal.SIGSTOP)  # a learner that never asks for the next episode
