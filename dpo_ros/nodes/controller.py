@@ -4,7 +4,9 @@ A managed (lifecycle) node with the standard ``~/change_state`` and
 ``~/get_state`` services. Unconfigured: no topics. Inactive (configured):
 it answers every observation with a zero command (hold), which is not a
 policy action and is not published as a transition. Active: the policy.
-Shutting down ends the process.
+Shutting down ends the process. It acts only on sensor data published by
+``sim_node`` (publisher identity, ``publisher_identity``); data from any other
+node is refused and counted. ``/diagnostics`` at 1 Hz (``health``).
 
 θ is the DOUBLE_ARRAY parameter ``theta`` (row-major ``theta_rows`` ×
 ``theta_cols``). Every update is checked by an on-set-parameters callback —
