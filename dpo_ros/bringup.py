@@ -139,7 +139,7 @@ def take_down(manager, processes: dict) -> None:
     """Managed nodes through deactivate → cleanup → shutdown (the ones still running), then the rest by SIGINT."""
     running = [f"/{name}" for name in MANAGED if name in processes and processes[name].poll() is None]
     try:
-        bring_down(manager, running)
+        bring_down(manager, running, timeout=30.0)
     except (TransitionFailed, NodeMissing) as err:
         print(f"warning: {err}; stopping the nodes by signal", file=sys.stderr, flush=True)
     stop(processes)

@@ -28,6 +28,7 @@ from dpo_ros.nodes.wire import decode_command, fill_command
 from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, start_active_controller, stop
 
 DT_NS = 20_000_000
+LOADED_S = 30.0  # service answers on a machine shared with other jobs (seen: > 10 s under load 10+)
 SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1"]
 
 
@@ -382,8 +383,8 @@ def test_controller_lifecycle_holds_when_inactive_and_drives_when_active(tmp_pat
         with session(domain, "test_probe") as probe:
             node, spin_until = probe.node, probe.spin_until
             assert get_state(probe, "/controller", timeout=30.0) == "unconfigured"
-            change_state(probe, "/controller", Transition.TRANSITION_CONFIGURE)
-            assert get_state(probe, "/controller") == "inactive"
+            change_state(probe, "/controller", Transition.TRANSITION_CONFIGURE, LOADED_S)
+            assert get_state(probe, "/controller", LOADED_S) == "inactive"
             commands = {}
             node.create_subscription(TwistStamped, "cmd_vel", lambda m: commands.__setitem__(
                 *decode_command(m, DT_NS)), STREAM_QOS)
@@ -391,16 +392,16 @@ def test_controller_lifecycle_holds_when_inactive_and_drives_when_active(tmp_pat
             publish_sensors(node, pubs, 1)
             assert spin_until(lambda: 1 in commands)
             assert commands[1].tolist() == [0.0, 0.0] and not transitions  # hold: zero, not a policy action
-            change_state(probe, "/controller", Transition.TRANSITION_ACTIVATE)
-            assert get_state(probe, "/controller") == "active"
+            change_state(probe, "/controller", Transition.TRANSITION_ACTIVATE, LOADED_S)
+            assert get_state(probe, "/controller", LOADED_S) == "active"
             version, action, obs = acted_with(node, spin_until, pubs, transitions, 2)
             expected = LinearPolicy(9, [-1, -1], [1, 1]).act(load_factory_theta(), obs[None])[0]
             assert version == 0 and np.array_equal(action, expected) and np.array_equal(commands[2], expected)
-            change_state(probe, "/controller", Transition.TRANSITION_DEACTIVATE)
+            change_state(probe, "/controller", Transition.TRANSITION_DEACTIVATE, LOADED_S)
             publish_sensors(node, pubs, 3)
             assert spin_until(lambda: 3 in commands)
             assert commands[3].tolist() == [0.0, 0.0] and 3 not in transitions
-            bring_down(probe, ["/controller"])
+            bring_down(probe, ["/controller"], LOADED_S)
         assert proc.wait(20) == 0  # finalized: the process ends by itself, cleanly
     finally:
         stop(proc)
@@ -498,6 +499,7 @@ def test_bringup_killed_with_sigkill_leaves_no_node_behind(tmp_path):
         while time.monotonic() < deadline and any(alive(pid) for pid in nodes):
             time.sleep(0.2)
         assert not [pid for pid in nodes if alive(pid)]
+        assert (tmp_path / "run" / "bag" / "metadata.yaml").exists()  # the recorder still closed its bag
     finally:
         bringup.kill()
 

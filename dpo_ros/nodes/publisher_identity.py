@@ -10,7 +10,7 @@ names the node behind a GID. The hidden reader is kept out of rclpy's
 bookkeeping so no executor takes its messages first. An ordinary raw
 subscription of the same topic is the doorbell: its callback, on the node's
 executor, drains the hidden reader; a timer drains it too, in case the
-doorbell rang before the hidden reader had the message.
+doorbell rang before the hidden reader had the message (every 50 ms).
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ class _Bytes(ctypes.Structure):  # rcutils_uint8_array_t = rmw_serialized_messag
                 ("buffer_capacity", ctypes.c_size_t), ("allocator", _Allocator)]
 
 
-DRAIN_PERIOD_S = 0.01
+DRAIN_PERIOD_S = 0.05  # only the fallback: the doorbell drains as messages arrive
 IDENTIFY_WITHIN_S = 10.0  # how long a message waits for the graph to name its publisher before it goes as None
 
 

@@ -5,7 +5,10 @@ from the serialized messages exactly as they arrived (no deserialization, so
 it costs one copy per message). Every message gets its receive time (wall
 clock, ns), as ``ros2 bag record`` stamps it. The bag is closed (its
 metadata.yaml written) when the node ends, by Ctrl-C, SIGTERM or its
-launcher's death. An existing bag is never overwritten: a resumed run
+launcher's death — after taking what is still queued for it (until nothing
+has arrived for ``DRAIN_QUIET_S``, at most ``DRAIN_MAX_S``, well inside the
+10 s bringup grants a node to stop): on a loaded machine the recorder runs
+behind the graph, and the run's last steps would be missing otherwise. An existing bag is never overwritten: a resumed run
 records into ``bag_1``, ``bag_2``, … beside it.
 """
 from __future__ import annotations
@@ -17,6 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
@@ -24,6 +28,9 @@ from sensor_msgs.msg import Imu, MagneticField
 from std_msgs.msg import Float64MultiArray
 
 from .ros_common import DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS, spin_main
+
+DRAIN_QUIET_S = 0.5
+DRAIN_MAX_S = 5.0
 
 # topic -> (type, QoS of its publisher): transient-local topics are subscribed so, to get their history too
 TOPICS = {
@@ -62,14 +69,25 @@ class Recorder(Node):
         self.counts = dict.fromkeys(TOPICS, 0)
         for topic, (msg_type, qos) in TOPICS.items():
             connection = self.writer.add_connection(topic, ros_type_name(msg_type), typestore=typestore)
-            self.create_subscription(msg_type, topic, self._writer_for(topic, connection), qos, raw=True)
+            # KEEP_ALL: a recorder that falls behind (a loaded machine) must queue messages, not evict them
+            keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=qos.reliability,
+                                  durability=qos.durability)
+            self.create_subscription(msg_type, topic, self._writer_for(topic, connection), keep_all, raw=True)
+        self.finished, self.last_message = False, time.monotonic()
         self.get_logger().info(f"recording {len(TOPICS)} topics to {self.path}")
 
     def _writer_for(self, topic: str, connection):
         def write(data: bytes) -> None:
             self.writer.write(connection, time.time_ns(), data)
             self.counts[topic] += 1
+            self.last_message = time.monotonic()
         return write
+
+    def finish_soon(self) -> None:
+        """Asked to stop: keep taking messages until the queues are quiet, then end."""
+        deadline = time.monotonic() + DRAIN_MAX_S
+        self.create_timer(0.1, lambda: setattr(self, "finished", time.monotonic() > min(
+            deadline, self.last_message + DRAIN_QUIET_S)))
 
     def destroy_node(self) -> None:
         self.writer.close()  # writes metadata.yaml: without it the bag does not open
@@ -78,7 +96,7 @@ class Recorder(Node):
 
 
 def main(args=None) -> int:
-    return spin_main(lambda argv: Recorder(), args)
+    return spin_main(lambda argv: Recorder(), args, drain_on_signal=True)
 
 
 if __name__ == "__main__":

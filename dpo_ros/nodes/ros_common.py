@@ -13,6 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 # Sensors and commands: reliable, in order; a lost step would stall lockstep.
 STREAM_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
@@ -54,14 +55,17 @@ def end_with_launcher() -> None:
         raise SystemExit(f"launcher {launcher} is gone; not starting")
 
 
-def spin_main(make_node: Callable[[list], object], args=None) -> int:
+def spin_main(make_node: Callable[[list], object], args=None, drain_on_signal: bool = False) -> int:
     """init → node → spin → clean shutdown on completion, Ctrl-C (SIGINT) or SIGTERM.
 
-    A node ends its own run by setting ``finished = True`` (and ``exit_code``).
+    A node ends its own run by setting ``finished = True`` (and ``exit_code``). With ``drain_on_signal``
+    SIGINT/SIGTERM call the node's ``finish_soon()`` instead of shutting ROS down at once, so it can still
+    take what is queued for it (the recorder) before it sets ``finished``.
     """
     argv = sys.argv if args is None else args
     end_with_launcher()
-    rclpy.init(args=argv)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO if drain_on_signal else
+               SignalHandlerOptions.ALL)
     node = None
     # The events executor (experimental in Jazzy's rclpy) dispatches from middleware events instead of
     # rebuilding a wait set per message: 447 vs 240–310 lockstep steps/s (python -m dpo_ros.bench ros).
@@ -69,6 +73,9 @@ def spin_main(make_node: Callable[[list], object], args=None) -> int:
     code = 0
     try:
         node = make_node(rclpy.utilities.remove_ros_args(argv))
+        if drain_on_signal:
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(signum, lambda *_: node.finish_soon())
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=0.1)
