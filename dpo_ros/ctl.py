@@ -29,8 +29,8 @@ LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 # lifecycle commands: name -> (node, transition); the learner's pause/resume join here
 LIFECYCLE = {"hold": ("/controller", Transition.TRANSITION_DEACTIVATE),
              "release": ("/controller", Transition.TRANSITION_ACTIVATE)}
-STATUS_LISTEN_S = 2.5  # /diagnostics comes at 1 Hz
-CALL_TIMEOUT_S = 5.0  # discovery of a running node takes well under a second on loopback
+STATUS_LISTEN_S = 2.5  # after the first status: /diagnostics comes at 1 Hz from every node
+CALL_TIMEOUT_S = 10.0  # discovery takes under a second on loopback, seconds on a loaded machine
 
 
 def status(probe, args) -> int:
@@ -39,10 +39,10 @@ def status(probe, args) -> int:
     latest = {}
     probe.node.create_subscription(DiagnosticArray, "/diagnostics",
                                    lambda m: latest.update({s.name: s for s in m.status}), DIAGNOSTICS_QOS)
-    probe.spin_until(lambda: False, STATUS_LISTEN_S)
-    if not latest:
-        raise NodeMissing(f"no /diagnostics on ROS domain {probe.domain_id} within {STATUS_LISTEN_S:g} s "
+    if not probe.spin_until(lambda: latest, CALL_TIMEOUT_S):
+        raise NodeMissing(f"no /diagnostics on ROS domain {probe.domain_id} within {CALL_TIMEOUT_S:g} s "
                           "(is bringup running there?)")
+    probe.spin_until(lambda: False, STATUS_LISTEN_S)
     for name in sorted(latest):
         s = latest[name]
         print(f"{name:<12} {LEVELS.get(s.level[0], s.level[0]):<5} {s.message}")

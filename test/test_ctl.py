@@ -14,7 +14,10 @@ def test_ctl_status_fault_hold_release_and_params(tmp_path, capsys):
     sim = start("sim_bridge.node", {"mode": "lockstep"}, domain, tmp_path / "sim.log")
     controller = start_active_controller({}, domain, tmp_path / "controller.log")
     try:
-        code, out, _ = run(capsys, domain, "status")
+        for _ in range(3):  # a loaded machine can take seconds to discover both nodes
+            code, out, _ = run(capsys, domain, "status")
+            if "sim_bridge" in out and "controller" in out:
+                break
         assert code == 0 and "controller" in out and "sim_bridge" in out and "policy version: 0" in out
         assert run(capsys, domain, "fault", "35")[:2] == (0, "/sim_bridge compass_offset_deg = 35.0\n")
         assert run(capsys, domain, "param", "get", "sim_bridge", "compass_offset_deg")[:2] == (0, "35.0\n")

@@ -15,8 +15,10 @@ from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-# Sensors and commands: reliable, in order; a lost step would stall lockstep.
-STREAM_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# Sensors and commands: reliable, in order; a lost step would stall lockstep. The depth is what a reliable
+# writer keeps for a reader that has not acknowledged yet: 1000 steps (2.5 s of lockstep) for a recorder
+# that runs behind on a loaded machine (50 lost the run's samples there).
+STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 # Rewards and transitions: also kept for late joiners, so a restarted learner recovers what it missed.
 HISTORY_QOS = QoSProfile(depth=4096, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
