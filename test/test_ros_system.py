@@ -628,7 +628,7 @@ def test_fuzzed_topics_leave_every_node_up_and_nothing_wrong_recorded(tmp_path):
                 barrage(off_grid, 0.5)
                 if not sent.get("burst") and sent["n"] > 200:
                     sent["burst"] = True
-                    for _ in range(300):  # a burst, more than a KEEP_LAST history of 50 holds
+                    for _ in range(300):  # a burst: 3,300 messages at one stamp
                         barrage(real, 0.25)
             return False
         return step
