@@ -33,6 +33,7 @@ from .nodes.run_store import RunStore
 from .ros_client import NodeMissing, session
 
 MANAGED = ("controller",)  # lifecycle nodes, brought up in start order and down in reverse
+CONTROLLER_READERS = 2  # per sensor topic: publisher_identity's hidden reader and its doorbell
 DISCOVERY_S = 2.0  # how long to look for nodes of the same names before starting any
 
 WORLD_KEYS = ("frame_skip", "goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
@@ -62,7 +63,7 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
         "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
                             "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}",
                             "-p", f"wait_timeout:={float(wait_timeout)}",
-                            "-p", f"wait_for_subscribers:={2 if record else 1}", *world],  # controller, recorder
+                            "-p", f"wait_for_subscribers:={CONTROLLER_READERS + record}", *world],
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true",
                          "-p", f"run_dir:={run_dir}"],
     }
