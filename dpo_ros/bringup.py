@@ -1,12 +1,18 @@
-"""``python -m dpo_ros.bringup robot-adaptation``: the three ROS nodes as processes, no launch system.
+"""``python -m dpo_ros.bringup robot-adaptation``: the ROS nodes as processes, no launch system.
 
-Starts ``sim_bridge``, ``controller`` and ``learner`` with the parameters of
-the resolved task config, relays the learner's progress (one line per
-iteration), stops everything cleanly on completion or Ctrl-C, and leaves the
-run directory with summary.json, audit.json, figure.png, trajectories.png (the
-factory, faulty and final policies' paths: ``dpo_ros.experiments show``) and
-the node logs.
-Running it again on an unfinished run directory resumes that run.
+Starts the nodes with the parameters of the resolved task config, in the
+order of ``node_commands``; a managed (lifecycle) node is configured and
+activated, as nav2's lifecycle manager does, before the nodes after it start
+(the controller is active before the simulator publishes its first
+observation, so lockstep stays exact). It relays the learner's progress (one
+line per iteration), takes the managed nodes down through their states and
+stops the others on completion, Ctrl-C or a node's failure, and leaves the run
+directory with summary.json, audit.json, figure.png, trajectories.png (the
+factory, faulty and final policies' paths: ``dpo_ros.experiments show``), bag/
+and the node logs.
+Running it again on an unfinished run directory resumes that run. Its nodes
+end with it however it ends (parent-death signal), and it refuses to start
+on a domain where nodes of the same names already run.
 """
 from __future__ import annotations
 
@@ -16,6 +22,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -25,8 +32,15 @@ from .experiments.agents import DPO_VARIANTS
 from .experiments.config import ConfigError, resolve_with_options
 from .experiments.setups import robot_theta0
 from .experiments.show import show_run
+from .lifecycle_manager import TransitionFailed, bring_down, bring_up
+from .nodes.ros_common import LAUNCHER_ENV
 from .nodes.run_store import RunStore
+from .ros_client import NodeMissing, session
 from .tasks.robot import task_world
+
+MANAGED = ("controller",)  # lifecycle nodes, brought up in start order and down in reverse
+CONTROLLER_READERS = 2  # per sensor topic: publisher_identity's hidden reader and its doorbell
+DISCOVERY_S = 2.0  # how long to look for nodes of the same names before starting any
 
 
 def build_config(args) -> dict:
@@ -37,7 +51,8 @@ def build_config(args) -> dict:
     return config
 
 
-def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float) -> dict[str, list[str]]:
+def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float,
+                  wait_timeout: float = 60.0, record: bool = True) -> dict[str, list[str]]:
     py = [sys.executable, "-m"]
     episodic = config["batch"]["mode"] == "episodic"
     hold = config["batch"]["steps"] if episodic and mode == "lockstep" else 0
@@ -45,19 +60,26 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
     world = [arg for key in WORLD_KEYS for arg in ("-p", f"{key}:={json.dumps(settings[key])}")]
     theta = robot_theta0(config["policy"]["theta0"]).ravel().tolist()
     dt = WorldConfig.from_dict(settings).control_period_ns / 1e9
-    return {
-        "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
-                            "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}", *world],
+    commands = {  # start order
+        "recorder": py + ["dpo_ros.nodes.recorder", "--ros-args", "-p", f"bag:={run_dir / 'bag'}"],
         "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true",
                             "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}"],
+        "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
+                            "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}",
+                            "-p", f"wait_timeout:={float(wait_timeout)}",
+                            "-p", f"wait_for_subscribers:={CONTROLLER_READERS + record}", *world],
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true",
                          "-p", f"run_dir:={run_dir}"],
     }
+    if not record:
+        del commands["recorder"]
+    return commands
 
 
 def ros_environment(domain_id: int) -> dict:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env[LAUNCHER_ENV] = str(os.getpid())
     return env
 
 
@@ -72,6 +94,60 @@ def stop(processes: dict, timeout: float = 10.0) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+def launch(name: str, command: list[str], env: dict, logs: Path) -> subprocess.Popen:
+    """A node process in its own session: Ctrl-C reaches bringup only, which takes the nodes down in order."""
+    log = open(logs / f"{name}.log", "ab")
+    stdout = subprocess.PIPE if name == "learner" else log
+    return subprocess.Popen(command, env=env, stdout=stdout, stderr=log, start_new_session=True,
+                            text=name == "learner")
+
+
+def relay(proc: subprocess.Popen, log_path: Path) -> threading.Thread:
+    """Print the learner's progress lines and keep them in its log."""
+    def copy() -> None:
+        with open(log_path, "a") as log:
+            for line in proc.stdout:
+                print(line, end="", flush=True)
+                log.write(line)
+    thread = threading.Thread(target=copy, daemon=True)
+    thread.start()
+    return thread
+
+
+def failure_reason(log_path: Path) -> str:
+    """The last fatal (else error) line a node logged: what it was waiting for, what it refused."""
+    lines = log_path.read_text(errors="replace").splitlines() if log_path.exists() else []
+    for level in ("[FATAL]", "[ERROR]"):
+        found = [line for line in lines if level in line]
+        if found:
+            return found[-1]
+    return lines[-1] if lines else "(empty log)"
+
+
+def supervise(processes: dict, logs: Path) -> int:
+    """Wait for the learner to finish; a node that ends before it ends the run with its reason."""
+    relaying = relay(processes["learner"], logs / "learner.log")
+    while processes["learner"].poll() is None:
+        for name, proc in processes.items():
+            if name != "learner" and proc.poll() is not None:
+                print(f"error: {name} exited with {proc.returncode}: {failure_reason(logs / (name + '.log'))}",
+                      file=sys.stderr, flush=True)
+                return proc.returncode or 1
+        time.sleep(0.2)
+    relaying.join(5.0)
+    return processes["learner"].returncode
+
+
+def take_down(manager, processes: dict) -> None:
+    """Managed nodes through deactivate → cleanup → shutdown (the ones still running), then the rest by SIGINT."""
+    running = [f"/{name}" for name in MANAGED if name in processes and processes[name].poll() is None]
+    try:
+        bring_down(manager, running, timeout=30.0)
+    except (TransitionFailed, NodeMissing) as err:
+        print(f"warning: {err}; stopping the nodes by signal", file=sys.stderr, flush=True)
+    stop(processes)
 
 
 def run(args) -> int:
@@ -91,32 +167,33 @@ def run(args) -> int:
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     env = ros_environment(args.domain_id)
-    commands = node_commands(config, out, args.mode, args.realtime_factor)
-    print(f"robot-adaptation over ROS 2 ({args.mode}, {config['batch']['mode']}), seed {config['seed']}, "
-          f"{config['iterations']} iterations, domain {args.domain_id} -> {out}", flush=True)
-    processes = {}
-    started = time.monotonic()
-    try:
-        for name in ("sim_bridge", "controller"):
-            with open(logs / f"{name}.log", "ab") as log:
-                processes[name] = subprocess.Popen(commands[name], env=env, stdout=log, stderr=subprocess.STDOUT)
-        learner_log = open(logs / "learner.log", "ab")
-        processes["learner"] = subprocess.Popen(commands["learner"], env=env, stdout=subprocess.PIPE,
-                                                stderr=learner_log, text=True)
-        for line in processes["learner"].stdout:
-            print(line, end="", flush=True)
-            learner_log.write(line.encode())
-        code = processes["learner"].wait()
-        for name in ("sim_bridge", "controller"):
-            if processes[name].poll() is not None:
-                print(f"error: {name} exited early with {processes[name].returncode}; see {logs / (name + '.log')}",
-                      file=sys.stderr)
-                code = code or 1
-    except KeyboardInterrupt:
-        print("\ninterrupted: stopping the nodes; run again with the same --out to resume", flush=True)
-        code = 130
-    finally:
-        stop(processes)
+    commands = node_commands(config, out, args.mode, args.realtime_factor, args.wait_timeout, not args.no_recorder)
+    with session(args.domain_id, "bringup") as manager:
+        clash = sorted(manager.node_names(DISCOVERY_S) & {f"/{name}" for name in commands})
+        if clash:
+            print(f"error: ROS domain {args.domain_id} already has nodes named {', '.join(clash)}; stop them or pick "
+                  "another --domain-id", file=sys.stderr, flush=True)
+            return 2
+        print(f"robot-adaptation over ROS 2 ({args.mode}, {config['batch']['mode']}), seed {config['seed']}, "
+              f"{config['iterations']} iterations, domain {args.domain_id} -> {out}\n"
+              f"operate it with: python -m dpo_ros.ctl --domain-id {args.domain_id} status | hold | release | "
+              "fault DEG | param get|set NODE NAME [VALUE]", flush=True)
+        processes = {}
+        started = time.monotonic()
+        try:
+            for name, command in commands.items():
+                processes[name] = launch(name, command, env, logs)
+                if name in MANAGED:
+                    bring_up(manager, [f"/{name}"], timeout=30.0)
+            code = supervise(processes, logs)
+        except KeyboardInterrupt:
+            print("\ninterrupted: stopping the nodes; run again with the same --out to resume", flush=True)
+            code = 130
+        except (TransitionFailed, NodeMissing) as err:
+            print(f"error: {err}", file=sys.stderr, flush=True)
+            code = 1
+        finally:
+            take_down(manager, processes)
     if code == 0 and (out / "summary.json").exists():
         seconds = time.monotonic() - started
         print(f"drew {show_run(out)[0]}", flush=True)
@@ -130,7 +207,8 @@ def _report(out: Path, seconds: float) -> int:
     recovery = "n/a" if s["recovery"] is None else f"{s['recovery']:.2f}"
     print(f"done in {seconds:.0f} s: final return {s['return_final']:.3f}, recovery {recovery}; audit: "
           f"{audit['commands_checked']} commands, {audit['mismatches']} mismatches, {audit['random_actions']} random "
-          f"actions; results in {out}: summary.json, audit.json, figure.png", flush=True)
+          f"actions; results in {out}: summary.json, audit.json, figure.png, logs/, bag/ (rosbag2, MCAP: "
+          f"python -m dpo_ros.audit --bag {out / 'bag'})", flush=True)
     return 0 if audit["random_actions"] == 0 else 1
 
 
@@ -141,12 +219,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--out", required=True, help="run directory (an unfinished one is resumed)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--algo", choices=DPO_VARIANTS, default="dpo",
-                        help="DPO preset of config/tasks/robot_adaptation.yaml (default: the thesis settings)")
+                        help="DPO preset of config/tasks/robot_adaptation.yaml (default: dpo, one configuration for every compass fault)")
     parser.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override any config value")
     parser.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     parser.add_argument("--batch-mode", choices=["episodic", "continuous"],
                         help="default: the task config's batch.mode")
     parser.add_argument("--realtime-factor", type=float, default=1.0)
+    parser.add_argument("--no-recorder", action="store_true",
+                        help="no rosbag2 bag (RUN_DIR/bag): only to measure what recording costs")
+    parser.add_argument("--wait-timeout", type=float, default=60.0,
+                        help="lockstep: seconds the simulator waits for a command or a reset before the run fails")
     parser.add_argument("--domain-id", type=int, default=1 + os.getpid() % 100,
                         help="ROS_DOMAIN_ID of the three nodes (default: from the process id)")
     return parser.parse_args(argv)

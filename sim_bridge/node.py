@@ -11,26 +11,40 @@ A malformed command (wrong length, NaN/Inf, a step that is not a whole number)
 is rejected with its reason logged and changes nothing: the last valid command
 stays in force. Out-of-range controls are clipped to [−1, 1] and counted.
 The compass fault is the dynamic parameter ``compass_offset_deg``.
+
+No silent stall: in lockstep, waiting longer than ``wait_timeout`` seconds
+for the controller's command or the learner's reset logs exactly what it
+waits for, reports it on ``/diagnostics`` (ERROR) and ends the node with exit
+code 3 (``bringup`` exits with that reason). ``/diagnostics`` (1 Hz): steps/s,
+real-time factor, refused commands.
 """
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
-from geometry_msgs.msg import Vector3Stamped
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock as RclpyClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, MagneticField
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS, spin_main, stamp
-from dpo_ros.nodes.wire import MalformedMessage, decode_command, step_to_time
+from dpo_ros.nodes.health import sim_health
+from dpo_ros.nodes.ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, STREAM_QOS,
+                                      diagnostic_array, spin_main, stamp)
+from dpo_ros.nodes.publisher_identity import IdentifiedSubscription
+from dpo_ros.nodes.wire import MalformedMessage, decode_command, fill_command, step_to_time
+from sim_bridge.messages import reward_message, sensor_messages
 from sim_bridge.world import WORLD_KEYS, World, WorldConfig
 
 MODES = ("lockstep", "realtime")
-STARTUP_REPUBLISH_S = 0.5  # until the first command: subscribers may not have matched yet
+STALLED_EXIT_CODE = 3
+REPUBLISH_S = 0.5  # lockstep: resend the step's observation when its command is this late (lost or unmatched)
 
 
 class SimBridge(Node):
@@ -42,6 +56,12 @@ class SimBridge(Node):
         self.declare_parameter("realtime_factor", 1.0, ParameterDescriptor(description="realtime: sim speed-up"))
         self.declare_parameter("episode_steps", 0, ParameterDescriptor(
             description="lockstep: hold after this many steps of an episode until ~/reset (0: never hold)"))
+        self.declare_parameter("wait_timeout", 60.0, ParameterDescriptor(
+            description="lockstep: wall seconds to wait for a command or a reset before giving up (0: forever)"))
+        self.declare_parameter("controller_node", "controller", ParameterDescriptor(
+            description="the only node whose cmd_vel commands are executed"))
+        self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
+            description="subscribers every sensor topic must have before the first observation"))
         for name in WORLD_KEYS:
             # Only the fault may change at run time; the other constants shape the world when it is built.
             descriptor = (ParameterDescriptor(
@@ -49,38 +69,43 @@ class SimBridge(Node):
                 if name == "compass_offset_deg" else ParameterDescriptor(read_only=True))
             self.declare_parameter(name, getattr(world_defaults, name), descriptor)
         p = {name: self.get_parameter(name).value for name in
-             ("seed", "mode", "realtime_factor", "episode_steps", *WORLD_KEYS)}
+             ("seed", "mode", "realtime_factor", "episode_steps", *WORLD_KEYS, "wait_timeout", "controller_node",
+              "wait_for_subscribers")}
         if p["mode"] not in MODES:
             raise ValueError(f"sim_bridge mode must be one of {MODES}, got {p['mode']!r}")
         if not p["realtime_factor"] > 0:
             raise ValueError(f"realtime_factor must be > 0, got {p['realtime_factor']}")
         self.mode, self.episode_steps = p["mode"], int(p["episode_steps"])
+        self.realtime_factor, self.wait_timeout = p["realtime_factor"], p["wait_timeout"]
+        self.controller, self.wait_for_subscribers = f"/{p['controller_node']}", int(p["wait_for_subscribers"])
         self.world = World({k: p[k] for k in WORLD_KEYS}, seed=int(p["seed"]))
         self.dt_ns = self.world.config.control_period_ns
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.pub_imu = self.create_publisher(Imu, "imu", STREAM_QOS)
-        self.pub_mag = self.create_publisher(MagneticField, "magnetic_field", STREAM_QOS)
-        self.pub_vel = self.create_publisher(Vector3Stamped, "velocity", STREAM_QOS)
-        self.pub_compass = self.create_publisher(Vector3Stamped, "goal_compass", STREAM_QOS)
+        self.sensor_pubs = [self.create_publisher(t, n, STREAM_QOS) for t, n in (
+            (Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
+            (Vector3Stamped, "goal_compass"))]
         self.pub_reward = self.create_publisher(Vector3Stamped, "reward", HISTORY_QOS)
         self.pub_clock = self.create_publisher(Clock, "/clock", STREAM_QOS)
-        self.create_subscription(Float64MultiArray, "cmd", self._on_command, STREAM_QOS)
+        self.commands = IdentifiedSubscription(self, TwistStamped, "cmd_vel", STREAM_QOS, self._on_command)
+        self.pub_executed = self.create_publisher(TwistStamped, "~/executed_cmd_vel", HISTORY_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
+        self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
 
         self.step = 0  # control steps since start; stamps are step · dt
         self.episode = 0
         self.steps_in_episode = 0
-        self.command = np.zeros(2)  # last valid command (zero-order hold)
+        self.command, self.command_step = np.zeros(2), -1  # last valid command (zero-order hold), its step
         self.commands_seen = 0
         self.rejected_commands = 0
+        self.foreign_commands = 0
         self.clipped_commands = 0
+        self.waiting_since = self.reported_at = time.monotonic()  # lockstep: since the last advance or reset
+        self.reported_step = 0
+        self.finished, self.exit_code = False, 0
         self.world.reset()
-        self._publish(reward=0.0)
-        if self.mode == "realtime":
-            self.create_timer(self.dt_ns / 1e9 / p["realtime_factor"], self._realtime_tick)
-        else:
-            self._startup_timer = self.create_timer(STARTUP_REPUBLISH_S, self._republish_until_commanded)
+        self._startup_timer = self.create_timer(0.02, self._start_when_subscribed)
         self.get_logger().info(f"{self.mode} world, seed {p['seed']}, dt {self.dt_ns / 1e6:g} ms, "
                                f"compass offset {self.world.compass_offset_deg:g}°")
 
@@ -102,9 +127,15 @@ class SimBridge(Node):
     def holding(self) -> bool:
         return self.mode == "lockstep" and 0 < self.episode_steps <= self.steps_in_episode
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
+    def _on_command(self, msg: TwistStamped, publisher) -> None:
+        if publisher != self.controller:
+            self.foreign_commands += 1
+            self.get_logger().error(f"refused a cmd_vel command from {publisher or 'an unnamed node'}: only "
+                                    f"{self.controller} drives the robot ({self.foreign_commands} refused)",
+                                    throttle_duration_sec=1.0)
+            return
         try:
-            step, action = decode_command(msg.data)
+            step, action = decode_command(msg, self.dt_ns)
         except MalformedMessage as err:
             self.rejected_commands += 1
             self.get_logger().error(f"rejected command: {err}; keeping {self.command.tolist()}")
@@ -113,32 +144,52 @@ class SimBridge(Node):
         if not np.array_equal(clipped, action):
             self.clipped_commands += 1
             self.get_logger().warn(f"command {action.tolist()} clipped to {clipped.tolist()}")
-        self.commands_seen += 1
         if self.mode == "realtime":
-            self.command = clipped
+            if step >= self.command_step:  # an older answer arriving late changes nothing
+                self._execute(step, clipped)
             return
         if step != self.step or self.holding:
             return  # an answer to an older observation, or the episode is over: nothing to do
-        self.command = clipped
+        self._execute(step, clipped)
         self._advance()
 
-    def _republish_until_commanded(self) -> None:
-        if self.commands_seen:
-            self._startup_timer.cancel()
+    def _execute(self, step: int, action: np.ndarray) -> None:
+        """Put a command in force and record it: the record is what ``audit --bag`` checks."""
+        self.command, self.command_step = action, step
+        self.commands_seen += 1
+        self.pub_executed.publish(fill_command(TwistStamped(), step, action, self.dt_ns))
+
+    def _start_when_subscribed(self) -> None:
+        """The first observation once every sensor topic has its subscribers (controller, recorder)."""
+        if min(pub.get_subscription_count() for pub in self.sensor_pubs) < self.wait_for_subscribers:
             return
+        self._startup_timer.cancel()
+        self.waiting_since = time.monotonic()
         self._publish(reward=0.0)
+        if self.mode == "realtime":
+            self.create_timer(self.dt_ns / 1e9 / self.realtime_factor, self._realtime_tick)
+        else:
+            self.create_timer(REPUBLISH_S, self._republish_while_waiting)
+
+    def _republish_while_waiting(self) -> None:
+        """A command can be lost before the controller's writer has matched the simulator's reader (the first
+        step) and to nothing else on a reliable stream; the controller answers a repeated observation again."""
+        if not self.holding and time.monotonic() - self.waiting_since >= REPUBLISH_S:
+            self._publish(reward=self.last_reward)
 
     def _realtime_tick(self) -> None:
         self._advance()
 
     # -- stepping ---------------------------------------------------------
     def _advance(self) -> None:
+        self.waiting_since = time.monotonic()
         _, reward, _ = self.world.step(self.command)
         self.step += 1
         self.steps_in_episode += 1
         self._publish(reward=reward)
 
     def _on_reset(self, request, response):
+        self.waiting_since = time.monotonic()
         self.world.reset()
         self.step += 1
         self.episode += 1
@@ -148,31 +199,42 @@ class SimBridge(Node):
         response.message = f"episode {self.episode} started at step {self.step}"
         return response
 
+    # -- health -----------------------------------------------------------
+    def _waiting_for(self) -> str:
+        """What lockstep waits for, if it has waited longer than wait_timeout (else "")."""
+        waited = time.monotonic() - self.waiting_since
+        if self.mode != "lockstep" or not self.wait_timeout or waited <= self.wait_timeout:
+            return ""
+        if self.holding:
+            return (f"waited {waited:.1f} s for ~/reset (from the learner) at the end of episode {self.episode}, "
+                    f"step {self.step}")
+        return (f"waited {waited:.1f} s for the command of step {self.step} on cmd_vel from {self.controller} "
+                f"({self.commands_seen} commands executed, {self.foreign_commands} foreign and "
+                f"{self.rejected_commands} malformed refused)")
+
+    def _report(self) -> None:
+        now = time.monotonic()
+        elapsed, steps = now - self.reported_at, self.step - self.reported_step
+        self.reported_at, self.reported_step = now, self.step
+        waiting_for = self._waiting_for()
+        health = sim_health(mode=self.mode, step=self.step, steps_per_s=steps / elapsed,
+                            realtime_factor=steps * self.dt_ns / 1e9 / elapsed, target_factor=self.realtime_factor,
+                            rejected_commands=self.rejected_commands, foreign_commands=self.foreign_commands,
+                            waiting_for=waiting_for)
+        self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
+        if waiting_for and self.exit_code == STALLED_EXIT_CODE:
+            self.finished = True  # one period after the ERROR went out, so that it reaches its subscribers
+        elif waiting_for:
+            self.get_logger().fatal(f"stalled: {waiting_for}; giving up")
+            self.exit_code = STALLED_EXIT_CODE
+
     def _publish(self, reward: float) -> None:
-        sec, nanosec = step_to_time(self.step, self.dt_ns)
-        t = stamp(sec, nanosec)
-        readings = self.world.sensor_readings()
-        imu = Imu()
-        imu.header.stamp, imu.header.frame_id = t, "robot"
-        imu.orientation_covariance[0] = -1.0  # no orientation estimate
-        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = readings["accelerometer"]
-        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = readings["gyro"]
-        mag = MagneticField()
-        mag.header.stamp, mag.header.frame_id = t, "robot"
-        mag.magnetic_field.x, mag.magnetic_field.y, mag.magnetic_field.z = readings["magnetometer"]
-        vel = Vector3Stamped()
-        vel.header.stamp, vel.header.frame_id = t, "robot"
-        vel.vector.x, vel.vector.y, vel.vector.z = readings["velocimeter"]
-        compass = Vector3Stamped()
-        compass.header.stamp, compass.header.frame_id = t, "robot"
-        compass.vector.x, compass.vector.y = readings["compass"]
+        self.last_reward = reward
+        t = stamp(*step_to_time(self.step, self.dt_ns))
         # Sensors first: they are the controller's critical path in lockstep; reward and clock feed the learner.
-        for pub, msg in ((self.pub_imu, imu), (self.pub_mag, mag), (self.pub_vel, vel), (self.pub_compass, compass)):
+        for pub, msg in zip(self.sensor_pubs, sensor_messages(self.world.sensor_readings(), t)):
             pub.publish(msg)
-        r = Vector3Stamped()
-        r.header.stamp = t
-        r.vector.x, r.vector.y, r.vector.z = float(reward), float(self.episode), float(self.steps_in_episode)
-        self.pub_reward.publish(r)
+        self.pub_reward.publish(reward_message(t, reward, self.episode, self.steps_in_episode))
         self.pub_clock.publish(Clock(clock=t))
 
 

@@ -5,24 +5,30 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import GetParameters, SetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from sensor_msgs.msg import Imu, MagneticField
 from std_msgs.msg import Float64MultiArray
 
-from dpo_ros.bringup import node_commands
+from dpo_ros.bringup import MANAGED, node_commands
 from dpo_ros.core import LinearPolicy
 from dpo_ros.experiments.config import resolve_config
 from dpo_ros.experiments.runner import run_seed
 from dpo_ros.experiments.setups import load_factory_theta, task_setup
 from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS
+from dpo_ros.lifecycle_manager import bring_up
 from dpo_ros.nodes.run_store import RunStore
-from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, stop
+from dpo_ros.ros_client import session
+from dpo_ros.nodes.wire import decode_command, fill_command
+from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, start_active_controller, stop
 
+DT_NS = 20_000_000
+LOADED_S = 30.0  # service answers on a machine shared with other jobs (seen: > 10 s under load 10+)
 SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1"]
 
 
@@ -59,6 +65,66 @@ def test_lockstep_run_is_bit_identical_to_the_offline_runner_and_audits_clean(tm
     assert f"drew {out / 'trajectories.png'}" in done.stdout and (out / "trajectories.png").stat().st_size > 0
     audit = subprocess.run([sys.executable, "-m", "dpo_ros.audit", str(out)], capture_output=True, text=True)
     assert audit.returncode == 0 and "0 mismatches, 0 actions drawn at random" in audit.stdout
+    check_bag(out, summary["audit"])
+
+
+def check_bag(out, run_audit):
+    """The run's rosbag2 bag: every topic with the right counts, and an audit from it alone agreeing with the run's."""
+    from rosbags.rosbag2 import Reader
+
+    from dpo_ros.bag_audit import audit_bag
+    from dpo_ros.nodes.recorder import TOPICS
+
+    with Reader(out / "bag") as reader:
+        assert "storage_identifier: mcap" in (out / "bag" / "metadata.yaml").read_text()
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert set(counts) == set(TOPICS)
+        imu_stamps = {m.header.stamp.nanosec + 10**9 * m.header.stamp.sec for m in bag_messages(reader, "/imu")}
+    executed = counts["/sim_bridge/executed_cmd_vel"]
+    assert executed == run_audit["commands_checked"]  # episodic lockstep: each stored step executed once
+    assert counts["/transitions"] == len(imu_stamps)  # one policy action per observation
+    for topic in ("/magnetic_field", "/velocity", "/goal_compass", "/reward", "/clock"):
+        assert counts[topic] == counts["/imu"] >= len(imu_stamps), topic
+    assert counts["/policy_updates"] == len(RunStore(out).load_versions())
+    assert counts["/cmd_vel"] >= counts["/transitions"] and counts["/diagnostics"] >= 1
+    bag = audit_bag(out / "bag")
+    assert (bag["commands_checked"], bag["mismatches"], bag["random_actions"]) == (executed, 0, 0)
+    done = subprocess.run([sys.executable, "-m", "dpo_ros.audit", "--bag", str(out / "bag")], capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stdout
+    planted = plant_foreign_command(out / "bag", out / "planted")
+    assert audit_bag(planted)["random_actions"] == 1
+    done = subprocess.run([sys.executable, "-m", "dpo_ros.audit", "--bag", str(planted)], capture_output=True,
+                          text=True)
+    assert done.returncode == 1 and "1 mismatches" in done.stdout
+
+
+def bag_messages(reader, topic):
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    connections = [c for c in reader.connections if c.topic == topic]
+    return [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages(connections=connections)]
+
+
+def plant_foreign_command(bag, planted):
+    """A copy of the bag in which the simulator executed one command (the 10th) that was not the controller's."""
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    executed = 0
+    with Reader(bag) as reader, Writer(planted, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        out = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store) for c in reader.connections}
+        for connection, t, raw in reader.messages():
+            if connection.topic == "/sim_bridge/executed_cmd_vel":
+                executed += 1
+                if executed == 10:
+                    msg = store.deserialize_cdr(raw, connection.msgtype)
+                    msg.twist.linear.x = 0.123
+                    raw = store.serialize_cdr(msg, connection.msgtype)
+            writer.write(out[connection.id], t, raw)
+    return planted
 
 
 def test_lockstep_with_a_mid_run_fault_and_rollbacks_is_the_offline_theta_sequence(tmp_path):
@@ -111,9 +177,13 @@ def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
     commands = node_commands(config, out, "lockstep", 1.0)
     env = ros_env(domain)
     logs = {name: open(tmp_path / f"{name}.log", "ab") for name in commands}
-    procs = {name: subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
-             for name in commands}
+    procs = {}
     try:
+        for name in commands:  # bringup's order: the controller active before the sim starts
+            procs[name] = subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
+            if name in MANAGED:
+                with session(domain, "test_lifecycle_manager") as manager:
+                    bring_up(manager, [f"/{name}"], timeout=30.0)
         # Kill the learner in the middle of the second batch: one of its episodes stored, one not yet.
         deadline = time.monotonic() + 120
         while not list((out / "batches" / "0001").glob("episode_*.npz")):
@@ -148,7 +218,8 @@ def get_theta(node, spin_until):
 @pytest.fixture
 def controller(tmp_path):
     domain = new_domain()
-    proc = start("dpo_ros.nodes.controller", {"max_theta_step": 0.5}, domain, tmp_path / "controller.log")
+    proc = start_active_controller({"max_theta_step": 0.5, "sim_node": "test_probe"}, domain,
+                                   tmp_path / "controller.log")
     yield domain
     stop(proc)
 
@@ -173,6 +244,71 @@ def test_controller_rejects_bad_theta_and_changes_nothing(controller):
         np.testing.assert_array_equal(get_theta(node, spin_until), factory + 0.25)
 
 
+def set_atomically(node, spin_until, params):
+    client = node.create_client(SetParametersAtomically, "/controller/set_parameters_atomically")
+    return call(node, spin_until, client, SetParametersAtomically.Request(parameters=params)).result
+
+
+def theta_param(values):
+    return Parameter(name="theta", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                                         double_array_value=list(map(float, values))))
+
+
+def sensor_rig(node, spin_until):
+    """Sensor publishers matched to the controller, and what it answers: {step: transition}."""
+    transitions = {}
+    node.create_subscription(Float64MultiArray, "transitions",
+                             lambda m: transitions.setdefault(int(m.data[0]), list(m.data)), HISTORY_QOS)
+    pubs = [node.create_publisher(t, n, STREAM_QOS) for t, n in
+            ((Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
+             (Vector3Stamped, "goal_compass"))]
+    assert spin_until(lambda: all(p.get_subscription_count() for p in pubs))
+    return pubs, transitions
+
+
+def acted_with(node, spin_until, pubs, transitions, step):
+    """(policy version, action) of the controller's answer to a synthetic observation at ``step``."""
+    obs = publish_sensors(node, pubs, step)
+    assert spin_until(lambda: step in transitions)
+    record = transitions[step]
+    return int(record[1]), np.asarray(record[-2:]), obs
+
+
+def test_rejected_atomic_request_changes_nothing_in_either_order(controller):
+    factory = load_factory_theta().ravel()
+    bad_step = Parameter(name="max_theta_step", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                     double_value=-1.0))
+    with probe_node(controller) as (node, spin_until):
+        pubs, transitions = sensor_rig(node, spin_until)
+        for order in ([theta_param(factory + 0.25), bad_step], [bad_step, theta_param(factory + 0.25)]):
+            result = set_atomically(node, spin_until, order)
+            assert not result.successful and "max_theta_step must be a float > 0" in result.reason
+        np.testing.assert_array_equal(get_theta(node, spin_until), factory)
+        version, action, obs = acted_with(node, spin_until, pubs, transitions, 1)
+        assert version == 0  # the rejected θ never took effect
+        np.testing.assert_array_equal(action, LinearPolicy(9, [-1, -1], [1, 1]).act(factory.reshape(2, 9), obs[None])[0])
+
+
+def test_second_update_before_a_step_is_bounded_against_the_pending_theta(controller):
+    factory = load_factory_theta().ravel()
+    policy = LinearPolicy(9, [-1, -1], [1, 1])
+    with probe_node(controller) as (node, spin_until):
+        pubs, transitions = sensor_rig(node, spin_until)
+        # max_theta_step 0.5: +0.8 is 0.4 from the pending +0.4 (allowed) but 0.8 from the applied θ
+        assert set_theta(node, spin_until, factory + 0.4).results[0].successful
+        assert set_theta(node, spin_until, factory + 0.8).results[0].successful
+        # +1.2 pending, then +0.65: 0.15 from the applied +0.8 but 0.55 from the pending +1.2, so refused
+        version, action, obs = acted_with(node, spin_until, pubs, transitions, 1)
+        assert version == 1
+        np.testing.assert_array_equal(action, policy.act((factory + 0.8).reshape(2, 9), obs[None])[0])
+        assert set_theta(node, spin_until, factory + 1.2).results[0].successful
+        refused = set_theta(node, spin_until, factory + 0.65).results[0]
+        assert not refused.successful and "exceeds max_theta_step" in refused.reason
+        version, action, obs = acted_with(node, spin_until, pubs, transitions, 2)
+        assert version == 2
+        np.testing.assert_array_equal(action, policy.act((factory + 1.2).reshape(2, 9), obs[None])[0])
+
+
 def publish_sensors(node, pubs, step, gyro_z=0.1):
     t_ns = step * 20_000_000
     stamp = node.get_clock().now().to_msg()
@@ -194,15 +330,10 @@ def publish_sensors(node, pubs, step, gyro_z=0.1):
 
 def test_controller_stops_on_nan_sensor_data_and_resumes(controller):
     with probe_node(controller) as (node, spin_until):
-        commands, transitions = {}, {}
-        node.create_subscription(Float64MultiArray, "cmd", lambda m: commands.setdefault(int(m.data[0]), m.data[1:]),
-                                 STREAM_QOS)
-        node.create_subscription(Float64MultiArray, "transitions",
-                                 lambda m: transitions.setdefault(int(m.data[0]), list(m.data)), HISTORY_QOS)
-        pubs = [node.create_publisher(t, n, STREAM_QOS) for t, n in
-                ((Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
-                 (Vector3Stamped, "goal_compass"))]
-        assert spin_until(lambda: all(p.get_subscription_count() for p in pubs))
+        commands = {}
+        node.create_subscription(TwistStamped, "cmd_vel", lambda m: commands.setdefault(
+            decode_command(m, DT_NS)[0], decode_command(m, DT_NS)[1]), STREAM_QOS)
+        pubs, transitions = sensor_rig(node, spin_until)
         publish_sensors(node, pubs, 5, gyro_z=float("nan"))
         assert spin_until(lambda: 5 in commands)
         assert list(commands[5]) == [0.0, 0.0]
@@ -213,26 +344,121 @@ def test_controller_stops_on_nan_sensor_data_and_resumes(controller):
         assert 5 not in transitions  # a safety stop is not a policy action
 
 
+def command(step, forward, turn):
+    return fill_command(TwistStamped(), step, [forward, turn], DT_NS)
+
+
+def diagnostics_of(node, spin_until, name, predicate, timeout=20.0):
+    """The first /diagnostics status of ``name`` that satisfies ``predicate`` (None if none in time)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from dpo_ros.nodes.ros_common import DIAGNOSTICS_QOS
+
+    found = []
+    sub = node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: found.extend(
+        s for s in m.status if s.name == name and predicate(s)), DIAGNOSTICS_QOS)
+    spin_until(lambda: found, timeout)
+    node.destroy_subscription(sub)
+    return found[0] if found else None
+
+
+def test_controller_diagnostics_warn_on_a_rejected_theta_and_error_on_stale_data(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticStatus as Status
+
+    domain = new_domain()
+    proc = start_active_controller({"max_theta_step": 0.5, "stale_timeout": 0.5, "sim_node": "test_probe"}, domain,
+                                   tmp_path / "c.log")
+    try:
+        with probe_node(domain) as (node, spin_until):
+            ok = diagnostics_of(node, spin_until, "controller", lambda s: True)
+            assert ok.level == Status.OK and "waiting for the first observation" in ok.message
+            assert not set_theta(node, spin_until, load_factory_theta().ravel() + 0.6).results[0].successful
+            warn = diagnostics_of(node, spin_until, "controller", lambda s: s.level == Status.WARN)
+            assert "last θ update rejected: theta step 0.6 exceeds max_theta_step 0.5" in warn.message
+            assert {v.key: v.value for v in warn.values}["rejected updates"] == "1"
+            pubs, transitions = sensor_rig(node, spin_until)
+            publish_sensors(node, pubs, 1)  # one observation, then nothing: stale after 0.5 s
+            error = diagnostics_of(node, spin_until, "controller", lambda s: s.level == Status.ERROR)
+            assert "safety stop: commanding zero" in error.message
+            assert {v.key: v.value for v in error.values}["safety stops"] == "1"
+    finally:
+        stop(proc)
+
+
+def test_sim_that_waits_too_long_says_for_what_and_exits(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticStatus as Status
+
+    domain, log = new_domain(), tmp_path / "sim.log"
+    proc = None
+    try:
+        with probe_node(domain) as (node, spin_until):  # listening before the sim starts: it ends 1 s later
+            proc = start("sim_bridge.node", {"mode": "lockstep", "wait_timeout": 1.0}, domain, log)
+            error = diagnostics_of(node, spin_until, "sim_bridge", lambda s: s.level == Status.ERROR)
+            assert "stalled: waited" in error.message and "command of step 0 on cmd_vel from /controller" in error.message
+        assert proc.wait(20) == 3
+    finally:
+        if proc is not None:
+            stop(proc)
+    assert "[FATAL]" in log.read_text() and "for the command of step 0 on cmd_vel from /controller" in log.read_text()
+
+
+def test_controller_lifecycle_holds_when_inactive_and_drives_when_active(tmp_path):
+    from lifecycle_msgs.msg import Transition
+
+    from dpo_ros.lifecycle_manager import bring_down, change_state, get_state
+
+    domain = new_domain()
+    proc = start("dpo_ros.nodes.controller", {"sim_node": "test_probe"}, domain, tmp_path / "controller.log")
+    try:
+        with session(domain, "test_probe") as probe:
+            node, spin_until = probe.node, probe.spin_until
+            assert get_state(probe, "/controller", timeout=30.0) == "unconfigured"
+            change_state(probe, "/controller", Transition.TRANSITION_CONFIGURE, LOADED_S)
+            assert get_state(probe, "/controller", LOADED_S) == "inactive"
+            commands = {}
+            node.create_subscription(TwistStamped, "cmd_vel", lambda m: commands.__setitem__(
+                *decode_command(m, DT_NS)), STREAM_QOS)
+            pubs, transitions = sensor_rig(node, spin_until)
+            publish_sensors(node, pubs, 1)
+            assert spin_until(lambda: 1 in commands)
+            assert commands[1].tolist() == [0.0, 0.0] and not transitions  # hold: zero, not a policy action
+            change_state(probe, "/controller", Transition.TRANSITION_ACTIVATE, LOADED_S)
+            assert get_state(probe, "/controller", LOADED_S) == "active"
+            version, action, obs = acted_with(node, spin_until, pubs, transitions, 2)
+            expected = LinearPolicy(9, [-1, -1], [1, 1]).act(load_factory_theta(), obs[None])[0]
+            assert version == 0 and np.array_equal(action, expected) and np.array_equal(commands[2], expected)
+            change_state(probe, "/controller", Transition.TRANSITION_DEACTIVATE, LOADED_S)
+            publish_sensors(node, pubs, 3)
+            assert spin_until(lambda: 3 in commands)
+            assert commands[3].tolist() == [0.0, 0.0] and 3 not in transitions
+            bring_down(probe, ["/controller"], LOADED_S)
+        assert proc.wait(20) == 0  # finalized: the process ends by itself, cleanly
+    finally:
+        stop(proc)
+
+
 def test_sim_bridge_rejects_malformed_commands_and_clips_out_of_range(tmp_path):
     domain, log = new_domain(), tmp_path / "sim.log"
-    proc = start("sim_bridge.node", {"seed": 0, "mode": "lockstep"}, domain, log)
+    proc = start("sim_bridge.node", {"seed": 0, "mode": "lockstep", "controller_node": "test_probe"}, domain, log)
     try:
         with probe_node(domain) as (node, spin_until):
             rewards = {}
             node.create_subscription(Vector3Stamped, "reward",
                                      lambda m: rewards.setdefault(m.header.stamp.nanosec // 20_000_000, m), HISTORY_QOS)
-            cmd = node.create_publisher(Float64MultiArray, "cmd", STREAM_QOS)
+            cmd = node.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
             assert spin_until(lambda: 0 in rewards and cmd.get_subscription_count() > 0)
-            for bad in ([0.0, 0.5], [0.0, float("nan"), 0.0], [0.0, 0.1, float("inf")], [0.5, 0.1, 0.1]):
-                cmd.publish(Float64MultiArray(data=bad))
+            off_grid, odom, sideways = command(0, 0.1, 0.1), command(0, 0.1, 0.1), command(0, 0.1, 0.1)
+            off_grid.header.stamp.nanosec, odom.header.frame_id, sideways.twist.linear.y = 5, "odom", 0.3
+            for bad in (command(0, float("nan"), 0.0), command(0, 0.1, float("inf")), off_grid, odom, sideways):
+                cmd.publish(bad)
             assert not spin_until(lambda: 1 in rewards, timeout=1.5)  # nothing advanced
-            cmd.publish(Float64MultiArray(data=[0.0, 3.0, -0.5]))  # forward out of range: clipped, applied
+            cmd.publish(command(0, 3.0, -0.5))  # forward out of range: clipped, applied
             assert spin_until(lambda: 1 in rewards)
     finally:
         stop(proc)
     text = log.read_text()
-    assert text.count("rejected command") == 4
-    assert "must have 3 values" in text and "NaN or Inf" in text and "whole number" in text
+    assert text.count("rejected command") == 5
+    assert "NaN or Inf" in text and "control-step grid" in text and "frame_id" in text and "linear.y" in text
     assert "clipped to [1.0, -0.5]" in text
 
 
@@ -240,21 +466,22 @@ def test_compass_fault_can_be_injected_at_run_time(tmp_path):
     from sim_bridge.world import World
 
     domain = new_domain()
-    proc = start("sim_bridge.node", {"seed": 4, "mode": "lockstep"}, domain, tmp_path / "sim.log")
+    proc = start("sim_bridge.node", {"seed": 4, "mode": "lockstep", "controller_node": "test_probe"}, domain,
+                 tmp_path / "sim.log")
     try:
         with probe_node(domain) as (node, spin_until):
             compass = {}
             node.create_subscription(Vector3Stamped, "goal_compass",
                                      lambda m: compass.setdefault(m.header.stamp.nanosec // 20_000_000,
                                                                   (m.vector.x, m.vector.y)), STREAM_QOS)
-            cmd = node.create_publisher(Float64MultiArray, "cmd", STREAM_QOS)
+            cmd = node.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
             assert spin_until(lambda: 0 in compass and cmd.get_subscription_count() > 0)
             client = node.create_client(SetParameters, "/sim_bridge/set_parameters")
             value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=35.0)
             result = call(node, spin_until, client,
                           SetParameters.Request(parameters=[Parameter(name="compass_offset_deg", value=value)]))
             assert result.results[0].successful
-            cmd.publish(Float64MultiArray(data=[0.0, 0.5, 0.2]))
+            cmd.publish(command(0, 0.5, 0.2))
             assert spin_until(lambda: 1 in compass)
     finally:
         stop(proc)
@@ -264,3 +491,184 @@ def test_compass_fault_can_be_injected_at_run_time(tmp_path):
     world.compass_offset_deg = 35.0
     world.step([0.5, 0.2])
     assert compass[1] == tuple(world.sensor_readings()["compass"])  # the same fault, bit for bit
+
+
+def children_of(pid):
+    """Process ids whose parent is ``pid`` (from /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def alive(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_bringup_killed_with_sigkill_leaves_no_node_behind(tmp_path):
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "50", "--out",
+            str(tmp_path / "run"), "--domain-id", str(new_domain()), *[a for s in SMALL for a in ("--set", s)]]
+    bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    try:
+        for line in bringup.stdout:
+            if line.startswith("iter    1/"):
+                break  # every node is up and the run is under way
+        nodes = children_of(bringup.pid)
+        assert len(nodes) >= 3, nodes
+        bringup.kill()
+        bringup.wait()
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and any(alive(pid) for pid in nodes):
+            time.sleep(0.2)
+        assert not [pid for pid in nodes if alive(pid)]
+        assert (tmp_path / "run" / "bag" / "metadata.yaml").exists()  # the recorder still closed its bag
+    finally:
+        bringup.kill()
+
+
+def test_bringup_refuses_a_domain_with_nodes_of_the_same_names(tmp_path):
+    domain = new_domain()
+    squatter = start("dpo_ros.nodes.controller", {}, domain, tmp_path / "other.log")
+    try:
+        args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "1", "--out",
+                str(tmp_path / "run"), "--domain-id", str(domain)]
+        done = subprocess.run(args, capture_output=True, text=True, timeout=120, cwd=ROOT)
+        assert done.returncode == 2 and "already has nodes named /controller" in done.stderr, done.stderr
+        assert squatter.poll() is None  # the other run's node is left alone
+    finally:
+        stop(squatter)
+
+
+def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "50", "--out",
+            str(tmp_path / "run"), "--domain-id", str(new_domain()), "--wait-timeout", "5",
+            *[a for s in SMALL for a in ("--set", s)]]
+    bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        lines = []
+        for line in bringup.stdout:
+            lines.append(line)
+            if line.startswith("iter    1/"):
+                break
+        assert lines and lines[-1].startswith("iter    1/"), "".join(lines) + bringup.stderr.read()
+        (learner,) = [pid for pid in children_of(bringup.pid)
+                      if b"dpo_ros.nodes.learner" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+        os.kill(learner, signal.SIGSTOP)  # a learner that never asks for the next episode
+        out, err = bringup.communicate(timeout=120)
+    finally:
+        bringup.kill()
+    assert bringup.returncode == 3, err
+    assert "sim_bridge exited with 3" in err and "for ~/reset (from the learner) at the end of episode" in err
+
+
+def run_bringup_beside(args, probe_domain, act, timeout=240):
+    """Run bringup while ``act(node)`` (called every probe spin) plays another node on its domain."""
+    bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    try:
+        with probe_node(probe_domain, "intruder") as (node, spin_until):
+            step = act(node)
+            spin_until(lambda: step() or bringup.poll() is not None, timeout)
+        output = bringup.communicate(timeout=60)[0]
+    finally:
+        bringup.kill()
+    return bringup.returncode, output
+
+
+def test_a_foreign_cmd_vel_publisher_is_refused_counted_and_reported_while_the_run_completes(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from dpo_ros.nodes.ros_common import DIAGNOSTICS_QOS
+
+    out, domain = tmp_path / "run", new_domain()
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
+            "--domain-id", str(domain), *[a for s in SMALL for a in ("--set", s)]]
+    reported = []
+
+    def attack(node):
+        cmd = node.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
+        # answer every observation first, with full throttle: executed even once, θ or the audit would differ
+        node.create_subscription(Vector3Stamped, "goal_compass", lambda m: cmd.publish(
+            fill_command(TwistStamped(), (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) // DT_NS,
+                         [1.0, 1.0], DT_NS)), STREAM_QOS)
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: reported.extend(
+            s for s in m.status if s.name == "sim_bridge" and "other than the controller" in s.message),
+            DIAGNOSTICS_QOS)
+        return lambda: False
+
+    code, output = run_bringup_beside(args, domain, attack)
+    assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
+    assert json.loads((out / "thetas_seed0.json").read_text()) == offline_thetas(3)
+    refused = [int({v.key: v.value for v in s.values}["foreign commands refused"]) for s in reported]
+    assert refused and max(refused) > 100 and reported[-1].level == b"\x01"  # WARN
+    assert "refused a cmd_vel command from /intruder" in (out / "logs" / "sim_bridge.log").read_text()
+    from dpo_ros.bag_audit import audit_bag
+    bag = audit_bag(out / "bag")
+    assert bag["random_actions"] == 0 and bag["cmd_vel_not_executed"] > 100
+
+
+def test_fuzzed_topics_leave_every_node_up_and_nothing_wrong_recorded(tmp_path):
+    """Garbage on every topic sim_bridge and controller subscribe to, during a run: NaN, off-grid, past, future
+    and duplicate stamps, truncated bytes, a burst. The run completes bit-identical, both audits clean."""
+    from rosgraph_msgs.msg import Clock
+
+    out, domain = tmp_path / "run", new_domain()
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
+            "--domain-id", str(domain), *[a for s in SMALL for a in ("--set", s)]]
+    sent = {"n": 0}
+
+    def fuzz(node):
+        pubs = {topic: node.create_publisher(t, topic, STREAM_QOS) for t, topic in (
+            (Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
+            (Vector3Stamped, "goal_compass"), (TwistStamped, "cmd_vel"))}
+        clock = node.create_publisher(Clock, "/clock", STREAM_QOS)
+        seen = []  # real steps from the (unfuzzed) reward topic, every 4th: enough garbage, the run still quick
+        node.create_subscription(Vector3Stamped, "reward", lambda m: seen.append(m.header.stamp)
+                                 if (m.header.stamp.nanosec // DT_NS) % 4 == 0 else None, HISTORY_QOS)
+
+        def barrage(stamp, value):
+            imu, mag, vel, compass = Imu(), MagneticField(), Vector3Stamped(), Vector3Stamped()
+            twist = fill_command(TwistStamped(), 0, [value, value], DT_NS)
+            for msg in (imu, mag, vel, compass, twist):
+                msg.header.stamp = stamp
+            imu.angular_velocity.z = mag.magnetic_field.x = vel.vector.x = compass.vector.x = value
+            for topic, msg in zip(pubs, (imu, mag, vel, compass, twist)):
+                pubs[topic].publish(msg)
+                pubs[topic].publish(b"\x00\x01\x00\x00\x07")  # truncated CDR: wrong size for the type
+            clock.publish(Clock(clock=stamp))
+            sent["n"] += 1
+
+        def step():
+            while seen:  # each real observation gets a duplicate stamp, a past and a future one, NaN and huge
+                real = seen.pop()
+                barrage(real, float("nan"))
+                past, future = type(real)(sec=real.sec, nanosec=real.nanosec), type(real)(sec=real.sec + 1,
+                                                                                         nanosec=real.nanosec)
+                past.sec = max(0, real.sec - 1)
+                barrage(past, 1e300)
+                barrage(future, -1.0)
+                off_grid = type(real)(sec=real.sec, nanosec=(real.nanosec + 7) % 10**9)
+                barrage(off_grid, 0.5)
+                if not sent.get("burst") and sent["n"] > 200:
+                    sent["burst"] = True
+                    for _ in range(300):  # a burst: 3,300 messages at one stamp
+                        barrage(real, 0.25)
+            return False
+        return step
+
+    code, output = run_bringup_beside(args, domain, fuzz)
+    assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
+    assert sent["n"] > 500 and sent["burst"]
+    assert json.loads((out / "thetas_seed0.json").read_text()) == offline_thetas(3)
+    from dpo_ros.bag_audit import audit_bag
+    assert audit_bag(out / "bag")["random_actions"] == 0
+    logs = {name: (out / "logs" / f"{name}.log").read_text() for name in ("sim_bridge", "controller")}
+    assert "refused a cmd_vel command from /intruder" in logs["sim_bridge"]
+    assert "data from /intruder: only /sim_bridge feeds the controller" in logs["controller"]

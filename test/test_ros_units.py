@@ -1,4 +1,6 @@
 """Pure parts of the ROS nodes: wire formats, θ validation, stamp matching, episode assembly, run store."""
+import re
+
 import numpy as np
 import pytest
 
@@ -6,9 +8,9 @@ from dpo_ros.nodes.episode_assembly import assemble, rollout_arrays
 from dpo_ros.nodes.observation_assembler import ObservationAssembler, observation_or_none
 from dpo_ros.nodes.run_store import RunStore
 from dpo_ros.nodes.theta_validation import validate_theta
-from dpo_ros.nodes.wire import (MalformedMessage, decode_command, decode_transition, encode_command,
-                                encode_transition, step_to_time, time_to_step)
-from sim_bridge.world import World
+from dpo_ros.nodes.wire import (MalformedMessage, decode_command, decode_transition, encode_transition,
+                                fill_command, step_to_time, time_to_step)
+from sim_bridge.world import World, observation_from_sensors
 
 CURRENT = np.arange(18, dtype=float).reshape(2, 9)
 
@@ -38,18 +40,55 @@ def test_a_rollback_to_an_executed_theta_may_exceed_the_step_bound_and_nothing_e
     assert "exceeds max_theta_step" in validate_theta(nearly.ravel().tolist(), CURRENT, 0.5, executed=[earlier])[1]
 
 
+def test_step_bound_is_the_largest_single_entry_change():
+    one_entry = CURRENT.copy()
+    one_entry[1, 4] += 0.6  # the mean |Δ| is 0.033, far inside the bound; the max is not
+    theta, reason = validate_theta(one_entry.ravel().tolist(), CURRENT, max_step=0.5)
+    assert theta is None and "theta step 0.6 exceeds" in reason
+    one_entry[1, 4] = CURRENT[1, 4] - 0.5  # exactly at the bound: allowed
+    assert validate_theta(one_entry.ravel().tolist(), CURRENT, max_step=0.5)[1] == ""
+
+
 def test_inf_theta_is_rejected():
     values = CURRENT.ravel().tolist()
     values[5] = float("inf")
     assert validate_theta(values, CURRENT, 10.0)[0] is None
 
 
-def test_command_round_trip_and_malformed_commands():
-    step, action = decode_command(encode_command(41, np.array([0.25, -1.0])))
+def twist(step_ns=41 * 20_000_000, frame="base_link", **fields):
+    from geometry_msgs.msg import TwistStamped
+
+    msg = TwistStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(step_ns, 10**9)
+    msg.header.frame_id = frame
+    for name, value in fields.items():
+        part, axis = name.split("_")
+        setattr(getattr(msg.twist, part), axis, value)
+    return msg
+
+
+def test_command_is_a_twist_stamped_at_its_step_in_the_base_frame():
+    msg = fill_command(twist(0), 41, np.array([0.25, -1.0]), 20_000_000)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 820_000_000)
+    assert msg.header.frame_id == "base_link"
+    assert (msg.twist.linear.x, msg.twist.angular.z) == (0.25, -1.0)
+    assert (msg.twist.linear.y, msg.twist.linear.z, msg.twist.angular.x, msg.twist.angular.y) == (0, 0, 0, 0)
+    step, action = decode_command(msg, 20_000_000)
     assert step == 41 and action.tolist() == [0.25, -1.0]
-    for bad in ([1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [1.0, float("nan"), 0.0], [1.5, 0.0, 0.0], [-1.0, 0.0, 0.0]):
-        with pytest.raises(MalformedMessage):
-            decode_command(bad)
+
+
+@pytest.mark.parametrize("msg, message", [
+    (twist(frame="odom"), "frame_id must be 'base_link'"),
+    (twist(step_ns=41 * 20_000_000 + 1), "not on the control-step grid"),
+    (twist(step_ns=-20_000_000), "step >= 0"),
+    (twist(linear_x=float("nan")), "NaN or Inf"),
+    (twist(angular_z=float("inf")), "NaN or Inf"),
+    (twist(linear_y=0.1), "linear.y/z and angular.x/y must be 0"),
+    (twist(angular_x=-0.2), "linear.y/z and angular.x/y must be 0"),
+])
+def test_malformed_commands_are_refused_with_a_reason(msg, message):
+    with pytest.raises(MalformedMessage, match=re.escape(message)):
+        decode_command(msg, 20_000_000)
 
 
 def test_transition_round_trip_is_exact():
@@ -145,3 +184,15 @@ def test_run_store_round_trips_and_writes_atomically(tmp_path):
     assert not list(tmp_path.rglob(".*.tmp"))
     with pytest.raises(ValueError, match="lacks"):
         store.save_episode(0, 8, {"steps": np.arange(3)})
+
+
+def test_a_resumed_run_records_beside_its_earlier_bags(tmp_path):
+    from dpo_ros.nodes.recorder import free_bag_path, ros_type_name
+    from sensor_msgs.msg import Imu
+
+    assert free_bag_path(tmp_path / "bag") == tmp_path / "bag"
+    (tmp_path / "bag").mkdir()
+    assert free_bag_path(tmp_path / "bag") == tmp_path / "bag_1"
+    (tmp_path / "bag_1").mkdir()
+    assert free_bag_path(tmp_path / "bag") == tmp_path / "bag_2"
+    assert ros_type_name(Imu) == "sensor_msgs/msg/Imu"

@@ -1,5 +1,13 @@
 """The ``controller`` node: a = clip(θ s) on every assembled observation, θ changed only through validated parameters.
 
+A managed (lifecycle) node with the standard ``~/change_state`` and
+``~/get_state`` services. Unconfigured: no topics. Inactive (configured):
+it answers every observation with a zero command (hold), which is not a
+policy action and is not published as a transition. Active: the policy.
+Shutting down ends the process. It acts only on sensor data published by
+``sim_node`` (publisher identity, ``publisher_identity``); data from any other
+node is refused and counted. ``/diagnostics`` at 1 Hz (``health``).
+
 θ is the DOUBLE_ARRAY parameter ``theta`` (row-major ``theta_rows`` ×
 ``theta_cols``). Every update is checked by an on-set-parameters callback —
 length, finite values, a per-update step bound ``max_theta_step`` — and a
@@ -17,24 +25,28 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Imu, MagneticField
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from std_msgs.msg import Float64MultiArray
 
 from ..core import LinearPolicy
 from ..experiments.setups import load_factory_theta
-from .observation_assembler import ObservationAssembler, observation_or_none
-from .ros_common import HISTORY_QOS, LATCHED_QOS, STREAM_QOS, as_vector, spin_main, stamp_ns
+from .observation_assembler import ObservationAssembler, observation_or_none, readings_of
+from .publisher_identity import IdentifiedSubscription
+from .health import controller_health
+from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS,
+                         diagnostic_array, spin_main, stamp_ns)
 from .theta_validation import validate_theta
-from .wire import encode_command, encode_policy_update, encode_transition
+from .wire import encode_policy_update, encode_transition, fill_command
 
 ROWS, COLS = 2, 9
 
 
-class Controller(Node):
+class Controller(LifecycleNode):
     def __init__(self) -> None:
         super().__init__("controller")
         self.declare_parameter("theta_rows", ROWS, ParameterDescriptor(read_only=True, description="actions"))
@@ -47,46 +59,103 @@ class Controller(Node):
         self.declare_parameter("stale_timeout", 0.5, ParameterDescriptor(
             description="wall seconds without a complete observation before commanding zero"))
         self.declare_parameter("dt", 0.02, ParameterDescriptor(read_only=True, description="control step (s)"))
+        self.declare_parameter("sim_node", "sim_bridge", ParameterDescriptor(
+            read_only=True, description="the only node whose sensor data the controller acts on"))
         self.policy = LinearPolicy(COLS, -np.ones(ROWS), np.ones(ROWS))
         initial, reason = validate_theta(self.get_parameter("theta").value, np.zeros((ROWS, COLS)), np.inf)
         if initial is None:
             raise ValueError(f"initial theta rejected: {reason}")
         self.theta, self.pending, self.version = initial, None, 0
         self.dt_ns = int(round(self.get_parameter("dt").value * 1e9))
+        self.sim = f"/{self.get_parameter('sim_node').value}"
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
 
+        self.active = False
+        self.configured = False
+        self.stopped = False  # commanding zero because of stale or invalid data
+        self.last_step = None  # no observation yet
+        self.safety_stops = self.rejected_updates = self.foreign_messages = 0
+        self.last_rejection = None  # reason of the latest θ request, cleared by an accepted one
+        self.finished = False  # spin_main's loop ends after the shutdown transition
+        self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"policy version 0, |θ|max {np.abs(self.theta).max():.3g}; unconfigured")
+
+    # -- lifecycle --------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.assembler = ObservationAssembler()
-        self.create_subscription(Imu, "imu", self._on_imu, STREAM_QOS)
-        self.create_subscription(MagneticField, "magnetic_field", self._on_mag, STREAM_QOS)
-        self.create_subscription(Vector3Stamped, "velocity", self._on_velocity, STREAM_QOS)
-        self.create_subscription(Vector3Stamped, "goal_compass", self._on_compass, STREAM_QOS)
-        self.pub_cmd = self.create_publisher(Float64MultiArray, "cmd", STREAM_QOS)
+        self.subscriptions_ = [IdentifiedSubscription(self, msg_type, topic, STREAM_QOS, self._sensor_callback(topic))
+                               for msg_type, topic in ((Imu, "imu"), (MagneticField, "magnetic_field"),
+                                                       (Vector3Stamped, "velocity"), (Vector3Stamped, "goal_compass"))]
+        self.pub_cmd = self.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
         self.pub_transition = self.create_publisher(Float64MultiArray, "transitions", HISTORY_QOS)
         self.pub_update = self.create_publisher(Float64MultiArray, "policy_updates", LATCHED_QOS)
         self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
         self.last_data = time.monotonic()
-        self.last_step = None  # no observation yet: nothing to stop
+        self.last_step, self.stopped, self.last_command = None, False, None
+        self.watchdog = self.create_timer(0.05, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.configured = True
+        self.get_logger().info("configured: inactive, holding (commanding zero)")
+        return TransitionCallbackReturn.SUCCESS
 
-        self.stopped = False  # commanding zero because of stale or invalid data
-        self.safety_stops = 0
-        self.create_timer(0.05, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"policy version 0, |θ|max {np.abs(self.theta).max():.3g}")
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = True
+        self.get_logger().info(f"active: policy version {self.version} drives the robot")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = self.stopped = False  # a hold commands zero anyway
+        self.get_logger().warn("inactive: holding (commanding zero)")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        if self.configured:
+            self._release()
+        self.finished = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def _release(self) -> None:
+        for sub in self.subscriptions_:
+            sub.destroy()
+        for pub in (self.pub_cmd, self.pub_transition, self.pub_update):
+            self.destroy_publisher(pub)
+        self.destroy_timer(self.watchdog)
+        self.configured = False
 
     # -- θ updates --------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
+        """Validation only: ROS applies none of an atomic request if this rejects it, so nothing changes here."""
         for param in params:
             if param.name == "theta":
-                current = self.pending if self.pending is not None else self.theta
-                theta, reason = validate_theta(param.value, current, self.get_parameter("max_theta_step").value)
-                if theta is None:
+                _, reason = validate_theta(param.value, self._latest_theta(),
+                                           self.get_parameter("max_theta_step").value)
+                if reason:
                     self.get_logger().error(f"rejected theta update: {reason}")
+                    self.rejected_updates += 1  # bookkeeping for /diagnostics; θ itself is untouched
+                    self.last_rejection = reason
                     return SetParametersResult(successful=False, reason=reason)
-                self.pending = theta
             elif param.name == "max_theta_step" and not (isinstance(param.value, float) and param.value > 0):
                 return SetParametersResult(successful=False, reason="max_theta_step must be a float > 0")
             elif param.name == "stale_timeout" and not (isinstance(param.value, float) and param.value > 0):
                 return SetParametersResult(successful=False, reason="stale_timeout must be a float > 0")
         return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params) -> None:
+        """The effect of a request every parameter of which was accepted: the new θ waits for the next step."""
+        for param in params:
+            if param.name == "theta":
+                self.pending, _ = validate_theta(param.value, self._latest_theta(), np.inf)
+                self.last_rejection = None
+
+    def _latest_theta(self) -> np.ndarray:
+        """A second update before the next step is bounded against the first one, not the θ in force."""
+        return self.pending if self.pending is not None else self.theta
 
     def _apply_pending(self) -> None:
         if self.pending is None:
@@ -97,21 +166,23 @@ class Controller(Node):
         self.get_logger().info(f"policy version {self.version} in force")
 
     # -- sensors ----------------------------------------------------------
-    def _on_imu(self, msg: Imu) -> None:
-        self._add("imu", msg.header.stamp, {"accelerometer": as_vector(msg.linear_acceleration),
-                                            "gyro": as_vector(msg.angular_velocity)})
-
-    def _on_mag(self, msg: MagneticField) -> None:
-        self._add("magnetic_field", msg.header.stamp, {"magnetometer": as_vector(msg.magnetic_field)})
-
-    def _on_velocity(self, msg: Vector3Stamped) -> None:
-        self._add("velocity", msg.header.stamp, {"velocimeter": as_vector(msg.vector)})
-
-    def _on_compass(self, msg: Vector3Stamped) -> None:
-        self._add("goal_compass", msg.header.stamp, {"compass": as_vector(msg.vector)[:2]})
+    def _sensor_callback(self, source: str):
+        def on_sensor(msg, publisher) -> None:
+            if publisher != self.sim:
+                self.foreign_messages += 1
+                self.get_logger().error(f"refused {source} data from {publisher or 'an unnamed node'}: only "
+                                        f"{self.sim} feeds the controller", throttle_duration_sec=1.0)
+                return
+            self._add(source, msg.header.stamp, readings_of(source, msg))
+        return on_sensor
 
     def _add(self, source: str, header_stamp, readings: dict) -> None:
-        complete = self.assembler.add(source, stamp_ns(header_stamp), readings)
+        t_ns = stamp_ns(header_stamp)
+        if source == "goal_compass" and self.last_command is not None and t_ns == stamp_ns(
+                self.last_command.header.stamp):
+            self.pub_cmd.publish(self.last_command)  # the simulator repeated the step: the answer was lost
+            return
+        complete = self.assembler.add(source, t_ns, readings)
         if complete is None:
             return
         t_ns, all_readings = complete
@@ -124,9 +195,12 @@ class Controller(Node):
         if self.stopped:
             self.stopped = False
             self.get_logger().info(f"valid sensor data again at step {step}: policy resumes")
+        if not self.active:
+            self._command(step, np.zeros(ROWS))  # hold
+            return
         self._apply_pending()
         action = self.policy.act(self.theta, observation[None, :])[0]
-        self.pub_cmd.publish(Float64MultiArray(data=encode_command(step, action)))
+        self._command(step, action)
         self.pub_transition.publish(Float64MultiArray(data=encode_transition(step, self.version, observation, action)))
 
     # -- safety -----------------------------------------------------------
@@ -135,11 +209,24 @@ class Controller(Node):
         if not self.stopped:
             self.get_logger().warn(f"{why}; commanding zero until valid data returns")
         self.stopped = True
-        self.pub_cmd.publish(Float64MultiArray(data=encode_command(step, np.zeros(ROWS))))
+        self._command(step, np.zeros(ROWS))
+
+    def _command(self, step: int, action: np.ndarray) -> None:
+        self.last_command = fill_command(TwistStamped(), step, action, self.dt_ns)
+        self.pub_cmd.publish(self.last_command)
+
+    def _report(self) -> None:
+        health = controller_health(
+            state="active" if self.active else "inactive" if self.configured else "unconfigured",
+            version=self.version, safety_stops=self.safety_stops, stopped=self.stopped,
+            rejected_updates=self.rejected_updates, last_rejection=self.last_rejection,
+            foreign_messages=self.foreign_messages,
+            data_age=None if self.last_step is None else time.monotonic() - self.last_data)
+        self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
 
     def _watchdog(self) -> None:
         idle = time.monotonic() - self.last_data
-        if self.last_step is None:
+        if self.last_step is None or not self.active:
             return  # lockstep waits for the first observation; a command now would move the robot unasked
         if idle > self.get_parameter("stale_timeout").value and not self.stopped:
             self._stop(self.last_step, f"no sensor data for {idle:.2f} s")
