@@ -309,6 +309,23 @@ def test_second_update_before_a_step_is_bounded_against_the_pending_theta(contro
         np.testing.assert_array_equal(action, policy.act((factory + 1.2).reshape(2, 9), obs[None])[0])
 
 
+def test_a_rollback_to_an_executed_version_passes_the_step_bound_and_a_new_theta_does_not(controller):
+    # max_theta_step 0.5: walk θ away in allowed steps, each executed; a jump straight back to the factory θ
+    # (1.2 per entry) is the guard's rollback to version 0, and only that exact θ is let past the bound.
+    factory = load_factory_theta().ravel()
+    with probe_node(controller) as (node, spin_until):
+        pubs, transitions = sensor_rig(node, spin_until)
+        for step, offset in enumerate((0.4, 0.8, 1.2), 1):
+            assert set_theta(node, spin_until, factory + offset).results[0].successful
+            assert acted_with(node, spin_until, pubs, transitions, step)[0] == step
+        unknown = set_theta(node, spin_until, factory + 1e-9).results[0]
+        assert not unknown.successful and "exceeds max_theta_step" in unknown.reason
+        assert set_theta(node, spin_until, factory).results[0].successful
+        version, action, obs = acted_with(node, spin_until, pubs, transitions, 4)
+        assert version == 4
+        np.testing.assert_array_equal(action, LinearPolicy(9, [-1, -1], [1, 1]).act(factory.reshape(2, 9), obs[None])[0])
+
+
 def publish_sensors(node, pubs, step, gyro_z=0.1):
     t_ns = step * 20_000_000
     stamp = node.get_clock().now().to_msg()

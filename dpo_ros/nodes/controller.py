@@ -66,6 +66,7 @@ class Controller(LifecycleNode):
         if initial is None:
             raise ValueError(f"initial theta rejected: {reason}")
         self.theta, self.pending, self.version = initial, None, 0
+        self.executed = [initial]  # every version's θ: a rollback to one of them is exempt from the step bound
         self.dt_ns = int(round(self.get_parameter("dt").value * 1e9))
         self.sim = f"/{self.get_parameter('sim_node').value}"
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -134,7 +135,7 @@ class Controller(LifecycleNode):
         for param in params:
             if param.name == "theta":
                 _, reason = validate_theta(param.value, self._latest_theta(),
-                                           self.get_parameter("max_theta_step").value)
+                                           self.get_parameter("max_theta_step").value, self.executed)
                 if reason:
                     self.get_logger().error(f"rejected theta update: {reason}")
                     self.rejected_updates += 1  # bookkeeping for /diagnostics; θ itself is untouched
@@ -161,6 +162,7 @@ class Controller(LifecycleNode):
         if self.pending is None:
             return
         self.theta, self.pending = self.pending, None
+        self.executed.append(self.theta)
         self.version += 1
         self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
         self.get_logger().info(f"policy version {self.version} in force")
