@@ -50,7 +50,7 @@ class _Bytes(ctypes.Structure):  # rcutils_uint8_array_t = rmw_serialized_messag
                 ("buffer_capacity", ctypes.c_size_t), ("allocator", _Allocator)]
 
 
-DRAIN_PERIOD_S = 0.05  # only the fallback: the doorbell drains as messages arrive
+DRAIN_PERIOD_S = 0.002  # the fallback: the doorbell may ring before the hidden reader has the message
 IDENTIFY_WITHIN_S = 10.0  # how long a message waits for the graph to name its publisher before it goes as None
 
 
