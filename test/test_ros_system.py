@@ -622,7 +622,7 @@ def test_a_foreign_cmd_vel_publisher_is_refused_counted_and_reported_while_the_r
 
     code, output = run_bringup_beside(args, domain, attack)
     assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
-    assert json.loads((out / "thetas_seed0.json").read_text()) == offline_thetas(3)
+    assert json.loads((out / "thetas_seed0.json").read_text()) == offline_run(3)[0]
     refused = [int({v.key: v.value for v in s.values}["foreign commands refused"]) for s in reported]
     assert refused and max(refused) > 100 and reported[-1].level == b"\x01"  # WARN
     assert "refused a cmd_vel command from /intruder" in (out / "logs" / "sim_bridge.log").read_text()
@@ -683,7 +683,7 @@ def test_fuzzed_topics_leave_every_node_up_and_nothing_wrong_recorded(tmp_path):
     code, output = run_bringup_beside(args, domain, fuzz)
     assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
     assert sent["n"] > 500 and sent["burst"]
-    assert json.loads((out / "thetas_seed0.json").read_text()) == offline_thetas(3)
+    assert json.loads((out / "thetas_seed0.json").read_text()) == offline_run(3)[0]
     from dpo_ros.bag_audit import audit_bag
     assert audit_bag(out / "bag")["random_actions"] == 0
     logs = {name: (out / "logs" / f"{name}.log").read_text() for name in ("sim_bridge", "controller")}
