@@ -10,7 +10,8 @@ names the node behind a GID. The hidden reader is kept out of rclpy's
 bookkeeping so no executor takes its messages first. An ordinary raw
 subscription of the same topic is the doorbell: its callback, on the node's
 executor, drains the hidden reader; a timer drains it too, in case the
-doorbell rang before the hidden reader had the message (every 50 ms).
+doorbell rang before the hidden reader had the message (every 2 ms: in lockstep
+no later message rings the doorbell again, so this period is the step's delay).
 """
 from __future__ import annotations
 
