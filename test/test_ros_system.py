@@ -86,7 +86,9 @@ def check_bag(out, run_audit):
     for topic in ("/magnetic_field", "/velocity", "/goal_compass", "/reward", "/clock"):
         assert counts[topic] == counts["/imu"] >= len(imu_stamps), topic
     assert counts["/policy_updates"] == len(RunStore(out).load_versions())
-    assert counts["/cmd_vel"] >= counts["/transitions"] and counts["/diagnostics"] >= 1
+    # cmd_vel is volatile: commands the controller sent before the recorder's reader matched its writer (the
+    # first steps, often) are not in the bag. What the simulator executed is, complete: checked exactly above.
+    assert counts["/cmd_vel"] > 0 and counts["/diagnostics"] >= 1
     bag = audit_bag(out / "bag")
     assert (bag["commands_checked"], bag["mismatches"], bag["random_actions"]) == (executed, 0, 0)
     done = subprocess.run([sys.executable, "-m", "dpo_ros.audit", "--bag", str(out / "bag")], capture_output=True,
