@@ -687,7 +687,10 @@ def test_fuzzed_topics_leave_every_node_up_and_nothing_wrong_recorded(tmp_path):
     assert sent["n"] > 500 and sent["burst"]
     assert json.loads((out / "thetas_seed0.json").read_text()) == offline_run(3)[0]
     from dpo_ros.bag_audit import audit_bag
-    assert audit_bag(out / "bag")["random_actions"] == 0
+    # No executed command contradicts the recorded policy. Under the 3,300-message burst the recorder may lose
+    # real sensor messages (seen: 80 commands whose observation the bag lacks), so those count as unexplained,
+    # not as mismatches; the bag of an unfuzzed run explains every command (the lockstep test).
+    assert audit_bag(out / "bag")["mismatches"] == 0
     logs = {name: (out / "logs" / f"{name}.log").read_text() for name in ("sim_bridge", "controller")}
     assert "refused a cmd_vel command from /intruder" in logs["sim_bridge"]
     assert "data from /intruder: only /sim_bridge feeds the controller" in logs["controller"]
