@@ -10,7 +10,6 @@ episodes to give each draw, so PGPE runs only in episodic mode.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Optional
 
@@ -120,7 +119,3 @@ def run_suite(algos, modes, offsets, seeds: list[int], out: Path, sets=(), itera
         write_json_atomic(out / "faults.json", {"rows": rows, "sets": list(sets)})
     write_report(rows, out, results)
     return rows
-
-
-def load_rows(out: Path) -> list[dict]:
-    return json.loads((out / "faults.json").read_text())["rows"]
