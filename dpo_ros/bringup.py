@@ -38,7 +38,7 @@ from .nodes.run_store import RunStore
 from .ros_client import NodeMissing, session
 from .tasks.robot import task_world
 
-MANAGED = ("controller",)  # lifecycle nodes, brought up in start order and down in reverse
+MANAGED = ("controller", "learner")  # lifecycle nodes, brought up in start order and down in reverse
 CONTROLLER_READERS = 2  # per sensor topic: publisher_identity's hidden reader and its doorbell
 DISCOVERY_S = 2.0  # how long to look for nodes of the same names before starting any
 
@@ -54,8 +54,10 @@ def build_config(args) -> dict:
 def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float,
                   wait_timeout: float = 60.0, record: bool = True) -> dict[str, list[str]]:
     py = [sys.executable, "-m"]
-    episodic = config["batch"]["mode"] == "episodic"
-    hold = config["batch"]["steps"] if episodic and mode == "lockstep" else 0
+    batch, lockstep = config["batch"], mode == "lockstep"
+    # Lockstep: the world holds after every episode (episodic) or batch segment (continuous) until the learner
+    # releases it, so nothing it does depends on how long an update takes.
+    segment = batch["steps"] * (1 if batch["mode"] == "episodic" else batch["episodes"])
     settings = task_world(config)
     world = [arg for key in WORLD_KEYS for arg in ("-p", f"{key}:={json.dumps(settings[key])}")]
     theta = robot_theta0(config["policy"]["theta0"]).ravel().tolist()
@@ -65,11 +67,11 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
         "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true",
                             "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}"],
         "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
-                            "-p", f"episode_steps:={hold}", "-p", f"realtime_factor:={realtime_factor}",
+                            "-p", f"episode_steps:={segment if lockstep else 0}", "-p", f"realtime_factor:={realtime_factor}",
                             "-p", f"wait_timeout:={float(wait_timeout)}",
                             "-p", f"wait_for_subscribers:={CONTROLLER_READERS + record}", *world],
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true",
-                         "-p", f"run_dir:={run_dir}"],
+                         "-p", f"run_dir:={run_dir}", "-p", f"sim_holds:={str(lockstep).lower()}"],
     }
     if not record:
         del commands["recorder"]
@@ -176,8 +178,8 @@ def run(args) -> int:
             return 2
         print(f"robot-adaptation over ROS 2 ({args.mode}, {config['batch']['mode']}), seed {config['seed']}, "
               f"{config['iterations']} iterations, domain {args.domain_id} -> {out}\n"
-              f"operate it with: python -m dpo_ros.ctl --domain-id {args.domain_id} status | hold | release | "
-              "fault DEG | param get|set NODE NAME [VALUE]", flush=True)
+              f"operate it with: python -m dpo_ros.ctl --domain-id {args.domain_id} status | pause | resume | hold | "
+              "release | fault DEG | param get|set NODE NAME [VALUE]", flush=True)
         processes = {}
         started = time.monotonic()
         try:
@@ -190,7 +192,9 @@ def run(args) -> int:
             print("\ninterrupted: stopping the nodes; run again with the same --out to resume", flush=True)
             code = 130
         except (TransitionFailed, NodeMissing) as err:
-            print(f"error: {err}", file=sys.stderr, flush=True)
+            exited = [f"{name} exited with {proc.returncode}: {failure_reason(logs / (name + '.log'))}"
+                      for name, proc in processes.items() if proc.poll() is not None]
+            print(f"error: {'; '.join(exited) or err}", file=sys.stderr, flush=True)
             code = 1
         finally:
             take_down(manager, processes)

@@ -3,6 +3,7 @@
     status                  the latest /diagnostics of every node (level, message, values)
     fault DEG               the simulator's compass fault, compass_offset_deg, in degrees
     hold | release          the controller's lifecycle: inactive (commands zero) | active (the policy)
+    pause | resume          the learner's lifecycle: inactive (no batch counted, nothing pushed) | active
     param get NODE NAME     a parameter of any node
     param set NODE NAME V   V is YAML (1.5, [1, 2], true, text); an int is sent as a float to a double parameter
 
@@ -26,9 +27,11 @@ from .nodes.ros_common import DIAGNOSTICS_QOS
 from .ros_client import NodeMissing, session
 
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
-# lifecycle commands: name -> (node, transition); the learner's pause/resume join here
+# lifecycle commands: name -> (node, transition)
 LIFECYCLE = {"hold": ("/controller", Transition.TRANSITION_DEACTIVATE),
-             "release": ("/controller", Transition.TRANSITION_ACTIVATE)}
+             "release": ("/controller", Transition.TRANSITION_ACTIVATE),
+             "pause": ("/learner", Transition.TRANSITION_DEACTIVATE),
+             "resume": ("/learner", Transition.TRANSITION_ACTIVATE)}
 STATUS_LISTEN_S = 2.5  # after the first status: /diagnostics comes at 1 Hz from every node
 CALL_TIMEOUT_S = 10.0  # discovery takes under a second on loopback, seconds on a loaded machine
 

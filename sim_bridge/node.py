@@ -3,7 +3,10 @@
 Modes. ``lockstep``: the world advances one control step only when the
 command for the current step arrives, so a run is bit-identical to the offline
 runner with the same seed; with ``episode_steps`` > 0 it holds after that many
-steps of an episode until the ``~/reset`` service starts the next one.
+steps of an episode until the learner releases it: ``~/reset`` starts the next
+episode from a new start (episodic batches), ``~/proceed`` the next segment
+from where the robot stands (continuous batches: the world waits while the
+learner updates, so what it does then is fixed, not timing).
 ``realtime``: the world steps on the wall clock (× ``realtime_factor``) with
 the last valid command held between steps (zero-order hold).
 
@@ -55,7 +58,8 @@ class SimBridge(Node):
         self.declare_parameter("mode", "lockstep", ParameterDescriptor(description="lockstep | realtime"))
         self.declare_parameter("realtime_factor", 1.0, ParameterDescriptor(description="realtime: sim speed-up"))
         self.declare_parameter("episode_steps", 0, ParameterDescriptor(
-            description="lockstep: hold after this many steps of an episode until ~/reset (0: never hold)"))
+            description="lockstep: hold after this many steps of an episode or segment until ~/reset or "
+                        "~/proceed (0: never hold)"))
         self.declare_parameter("wait_timeout", 60.0, ParameterDescriptor(
             description="lockstep: wall seconds to wait for a command or a reset before giving up (0: forever)"))
         self.declare_parameter("controller_node", "controller", ParameterDescriptor(
@@ -89,7 +93,8 @@ class SimBridge(Node):
         self.pub_clock = self.create_publisher(Clock, "/clock", STREAM_QOS)
         self.commands = IdentifiedSubscription(self, TwistStamped, "cmd_vel", STREAM_QOS, self._on_command)
         self.pub_executed = self.create_publisher(TwistStamped, "~/executed_cmd_vel", HISTORY_QOS)
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/reset", lambda request, response: self._release(response, reset=True))
+        self.create_service(Trigger, "~/proceed", lambda request, response: self._release(response, reset=False))
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
 
@@ -188,15 +193,24 @@ class SimBridge(Node):
         self.steps_in_episode += 1
         self._publish(reward=reward)
 
-    def _on_reset(self, request, response):
+    def _release(self, response, reset: bool):
+        """The next episode (a new start) or segment (the world as it is) at the next step stamp.
+
+        A segment's first observation is the state the previous one held at, under a new stamp: the controller
+        answers it afresh, with the θ it has taken in the meantime.
+        """
+        if not reset and not self.holding:
+            response.success, response.message = False, f"not holding (step {self.step}): nothing to proceed from"
+            return response
         self.waiting_since = time.monotonic()
-        self.world.reset()
+        if reset:
+            self.world.reset()
         self.step += 1
         self.episode += 1
         self.steps_in_episode = 0
         self._publish(reward=0.0)
         response.success = True
-        response.message = f"episode {self.episode} started at step {self.step}"
+        response.message = f"{'episode' if reset else 'segment'} {self.episode} started at step {self.step}"
         return response
 
     # -- health -----------------------------------------------------------
@@ -206,8 +220,8 @@ class SimBridge(Node):
         if self.mode != "lockstep" or not self.wait_timeout or waited <= self.wait_timeout:
             return ""
         if self.holding:
-            return (f"waited {waited:.1f} s for ~/reset (from the learner) at the end of episode {self.episode}, "
-                    f"step {self.step}")
+            return (f"waited {waited:.1f} s for ~/reset or ~/proceed (from the learner) at the end of episode "
+                    f"{self.episode}, step {self.step}")
         return (f"waited {waited:.1f} s for the command of step {self.step} on cmd_vel from {self.controller} "
                 f"({self.commands_seen} commands executed, {self.foreign_commands} foreign and "
                 f"{self.rejected_commands} malformed refused)")

@@ -62,6 +62,19 @@ def test_a_held_anchor_resumes_at_once_when_conditions_change():
     assert guard.anchor.mean < -2.0  # the anchor is measured afresh under the new conditions
 
 
+def test_status_names_what_the_guard_is_doing():
+    guard = Guard(GuardConfig(hold_batches=10))
+    assert guard.status() == "no batch yet"
+    actions, rng, theta = [], np.random.default_rng(3), np.zeros(1)
+    while "rollback" not in actions:
+        verdict = guard.observe(theta, batch(rng, harmful(theta)))
+        actions.append(verdict.action)
+        theta = verdict.theta if verdict.action != "learn" else np.array([len(actions) * 1.0])
+    assert guard.status().startswith("rolled back to the anchor") and "1 rollback(s) in all" in guard.status()
+    drive(guard, [harmful] * 8, rng)
+    assert guard.holding and guard.status().startswith(f"holding the anchor ({guard.held}/10 batches)")
+
+
 def test_an_improving_learner_promotes_its_anchor():
     guard = Guard(GuardConfig())
     verdicts = drive(guard, [lambda th: min(th[0] * 0.05, 1.0)] * 60, np.random.default_rng(4))

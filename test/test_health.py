@@ -1,7 +1,7 @@
 """/diagnostics levels as an operator reads them (pure, no ROS)."""
 import pytest
 
-from dpo_ros.nodes.health import ERROR, OK, WARN, controller_health, sim_health
+from dpo_ros.nodes.health import ERROR, OK, WARN, controller_health, learner_health, sim_health
 
 RUNNING = dict(state="active", version=3, safety_stops=0, stopped=False, rejected_updates=0, last_rejection=None,
                data_age=0.01)
@@ -34,3 +34,22 @@ def test_controller_levels(change, level, words):
 def test_sim_levels(change, level, words):
     health = sim_health(**{**SIM, **change})
     assert health.level == level and words in health.message
+
+
+LEARNING = dict(state="active", phase="collecting", iteration=4, iterations=10, last_return=3.25, recovery="  0.61",
+                guard="learning, anchor mean 3.100 over 3 batch(es); 0 rollback(s) in all", update_seconds=0.4,
+                rejected=None, stale_segments=0)
+
+
+@pytest.mark.parametrize("change, level, words", [
+    ({}, OK, "collecting, iteration 4/10"),
+    ({"state": "inactive", "rejected": "theta step 2 exceeds max_theta_step 1"}, WARN, "inactive: learning paused"),
+    ({"rejected": "theta step 2 exceeds max_theta_step 1"}, WARN, "rejected the last θ: theta step 2"),
+    ({"guard": "holding the anchor (2/10 batches), anchor mean 3.1 over 5 batch(es)"}, WARN, "guard: holding"),
+    ({"guard": "rolled back to the anchor, anchor mean 3.1 over 4 batch(es)"}, WARN, "guard: rolled back"),
+    ({"stale_segments": 2, "state": "inactive"}, ERROR, "2 batch segment(s) in a row ran another policy version"),
+])
+def test_learner_levels(change, level, words):
+    health = learner_health(**{**LEARNING, **change})
+    assert health.level == level and words in health.message
+    assert health.values["iteration"] == "4/10" and health.values["recovery estimate"] == "0.61"

@@ -147,28 +147,28 @@ def test_lockstep_with_a_mid_run_fault_and_rollbacks_is_the_offline_theta_sequen
     assert summary["audit"]["mismatches"] == 0 and summary["summary"]["random_actions"] == 0
 
 
-def test_continuous_lockstep_run_learns_from_unbroken_windows_of_one_policy_version(tmp_path):
+def test_continuous_lockstep_run_is_bit_identical_to_the_offline_runner(tmp_path):
+    # The world holds at the end of every batch segment until the learner has pushed θ' and proceeds: the
+    # robot continues from where it stood, as in the offline runner's continuous stream, whatever an update costs.
     out = tmp_path / "run"
+    sets = SMALL + ["batch.mode=continuous"]
     args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
-            "--batch-mode", "continuous", "--algo", "dpo-nav", "--domain-id", str(new_domain()),
-            *[a for s in SMALL for a in ("--set", s)]]
+            "--domain-id", str(new_domain()), *[a for s in sets for a in ("--set", s)]]
     done = subprocess.run(args, capture_output=True, text=True, timeout=240, cwd=ROOT)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    thetas, returns, rewards = offline_run(3, sets=sets)
+    assert json.loads((out / "thetas_seed0.json").read_text()) == thetas
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["algo"] == "dpo-nav" and summary["config"]["batch"]["mode"] == "continuous"
+    assert summary["config"]["batch"]["mode"] == "continuous" and summary["curves"]["return"] == [returns]
     assert summary["audit"]["commands_checked"] == 3 * 2 * 40 and summary["audit"]["mismatches"] == 0
     assert summary["summary"]["random_actions"] == 0
-    previous_end, previous_version = -1, 0
-    for iteration in range(3):
-        (window,) = sorted((out / "batches" / f"{iteration:04d}").glob("episode_*.npz"))
-        record = np.load(window)
-        assert len(record["steps"]) == 2 * 40 and np.all(np.diff(record["steps"]) == 1)
-        (version,) = np.unique(record["versions"])  # one policy version per window (an update may keep θ)
-        assert previous_version <= version <= iteration
-        previous_version = version
-        assert np.array_equal(record["next_observations"][:-1], record["observations"][1:])  # never reset
-        assert record["steps"][0] > previous_end  # windows neither overlap nor repeat
-        previous_end = record["steps"][-1]
+    stored = list(RunStore(out).all_episodes())
+    assert [(it, segment) for it, segment, _ in stored] == [(0, 0), (1, 1), (2, 2)]  # one segment a batch
+    for (iteration, _, record), (_, _, following) in zip(stored, stored[1:]):
+        assert record["rewards"].tobytes() == rewards[iteration][0].tobytes()
+        assert np.array_equal(record["next_observations"][-1], following["observations"][0])  # never reset
+        assert following["steps"][0] == record["steps"][-1] + 2  # the held step's stamp is skipped
+    assert any(theta != thetas[0] for theta in thetas[1:])  # θ moved: the comparison has something to compare
 
 
 def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
@@ -195,6 +195,8 @@ def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
         procs["learner"].wait()
         procs["learner"] = subprocess.Popen(commands["learner"], env=env, stdout=logs["learner"],
                                             stderr=subprocess.STDOUT)
+        with session(domain, "test_lifecycle_manager") as manager:
+            bring_up(manager, ["/learner"], timeout=30.0)
         assert procs["learner"].wait(180) == 0
     finally:
         stop(*procs.values())
@@ -585,7 +587,7 @@ def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
     finally:
         bringup.kill()
     assert bringup.returncode == 3, err
-    assert "sim_bridge exited with 3" in err and "for ~/reset (from the learner) at the end of episode" in err
+    assert "sim_bridge exited with 3" in err and "for ~/reset or ~/proceed (from the learner) at the end of episode" in err
 
 
 def run_bringup_beside(args, probe_domain, act, timeout=240):

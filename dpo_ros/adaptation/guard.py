@@ -173,6 +173,18 @@ class Guard:
             why += f"; {self.rollbacks_in_a_row} rollbacks in a row: holding the anchor, updates paused"
         return Verdict("rollback", why, self.anchor_theta)
 
+    def status(self) -> str:
+        """One line for an operator (the learner's /diagnostics)."""
+        if self.anchor_theta is None:
+            return "no batch yet"
+        anchor = f"anchor mean {self.anchor.mean:.3f} over {len(self.anchor.means)} batch(es)"
+        if self.holding:
+            return (f"holding the anchor ({self.held}/{self.config.hold_batches * 2 ** (self.holds - 1)} batches), "
+                    f"{anchor}")
+        if self.refresh:
+            return f"rolled back to the anchor, {anchor}; {self.rollbacks} rollback(s) in all"
+        return f"learning, {anchor}; {self.rollbacks} rollback(s) in all"
+
     # -- persistence (the ROS learner resumes from its run directory) ----------
     def state_dict(self) -> dict:
         return {"anchor_theta": None if self.anchor_theta is None else self.anchor_theta.tolist(),

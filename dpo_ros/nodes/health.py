@@ -42,6 +42,26 @@ def controller_health(*, state: str, version: int, safety_stops: int, stopped: b
     return Health("controller", level, message, values)
 
 
+def learner_health(*, state: str, phase: str, iteration: int, iterations: int, last_return: Optional[float],
+                   recovery: str, guard: str, update_seconds: Optional[float], rejected: Optional[str],
+                   stale_segments: int) -> Health:
+    values = {"lifecycle state": state, "phase": phase, "iteration": f"{iteration}/{iterations}",
+              "last batch return": "none yet" if last_return is None else f"{last_return:.3f}",
+              "recovery estimate": recovery.strip(), "guard": guard,
+              "last update (s)": "none yet" if update_seconds is None else f"{update_seconds:.3f}"}
+    if stale_segments:
+        level, message = ERROR, f"{stale_segments} batch segment(s) in a row ran another policy version than pushed"
+    elif state != "active":
+        level, message = WARN, f"{state}: learning paused (no batch counted, no update pushed)"
+    elif rejected:
+        level, message = WARN, f"the controller rejected the last θ: {rejected}"
+    elif guard.startswith(("holding", "rolled back")):
+        level, message = WARN, f"guard: {guard}"
+    else:
+        level, message = OK, f"{phase}, iteration {iteration}/{iterations}"
+    return Health("learner", level, message, values)
+
+
 def sim_health(*, mode: str, step: int, steps_per_s: float, realtime_factor: float, target_factor: float,
                rejected_commands: int, foreign_commands: int, waiting_for: Optional[str]) -> Health:
     values = {"mode": mode, "step": step, "steps/s": f"{steps_per_s:.1f}", "real-time factor": f"{realtime_factor:.3f}",

@@ -1,0 +1,54 @@
+"""The learner's ROS parameters and the run config they resolve to (a stored run's config wins)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.parameter import Parameter
+
+from ..experiments.agents import DPO_VARIANTS
+from ..experiments.config import resolve_with_options
+from .run_store import RunStore
+
+BATCH_MODES = ("episodic", "continuous")
+
+
+def declare_learner_parameters(node, run_dir: str) -> None:
+    declare = node.declare_parameter
+    declare("run_dir", run_dir, ParameterDescriptor(description="run directory (required)"))
+    declare("seed", 0, ParameterDescriptor(description="world seed of the run (references, summary)"))
+    # No defaults: a parameter the user did not set leaves the task config's value (and `set`) alone.
+    declare("iterations", Parameter.Type.INTEGER, ParameterDescriptor(description="default: the config's"))
+    declare("batch_mode", Parameter.Type.STRING, ParameterDescriptor(
+        description="episodic | continuous (default: the config's batch.mode)"))
+    declare("algo", "dpo", ParameterDescriptor(description=f"DPO preset: {' | '.join(DPO_VARIANTS)}"))
+    declare("set", [""], ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY,
+                                             description="section.key=value overrides of the task config"))
+    declare("sim_holds", False, ParameterDescriptor(
+        description="the simulator holds after every episode or segment until released (lockstep)"))
+    declare("sim_node", "sim_bridge")
+    declare("controller_node", "controller")
+    declare("settle_seconds", 1.0, ParameterDescriptor(
+        description="wall seconds to take in topic history before acting (after a restart)"))
+
+
+def run_config(node) -> tuple[RunStore, dict]:
+    """The run directory's store and config: the stored one on resume, else resolved from the parameters."""
+    value = lambda name: node.get_parameter(name).value  # noqa: E731
+    if not value("run_dir"):
+        raise ValueError("learner needs the run_dir parameter (or --run-dir)")
+    store = RunStore(Path(value("run_dir")))
+    config = store.load_config()
+    if config is None:
+        if value("algo") not in DPO_VARIANTS:
+            raise ValueError(f"learner algo must be one of {', '.join(DPO_VARIANTS)} (deterministic), "
+                             f"got {value('algo')!r}")
+        given = lambda name: node.get_parameter_or(name).value  # noqa: E731 (None: not set)
+        config = resolve_with_options("robot-adaptation", value("algo"), [s for s in value("set") if s], {
+            "iterations": ("parameter iterations", given("iterations")),
+            "batch.mode": ("parameter batch_mode", given("batch_mode"))}, set_name="parameter set")
+        config["seed"] = int(value("seed"))
+    store.save_config(config)
+    if config["batch"]["mode"] not in BATCH_MODES:
+        raise ValueError(f"batch mode must be one of {BATCH_MODES}, got {config['batch']['mode']!r}")
+    return store, config

@@ -1,0 +1,110 @@
+"""The learner's progress through a run, persisted as it happens: iteration, policy version, history.
+
+A restarted learner resumes from its run directory (``state.json``, the
+stored segments of the current batch, the guard's state), and every finished
+iteration leaves its θ record (``thetas/NNNN.json``) and a history entry that
+``finish.finish_run`` turns into summary.json. No ROS here: the node calls it.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from ..adaptation import Step, step_records
+from ..experiments.recovery import recovery_text
+from ..experiments.setups import robot_references
+from ..tasks.rollout import Rollout
+from .run_store import RunStore, read_json, write_json
+
+
+class LearnerProgress:
+    def __init__(self, store: RunStore, agent, setup, config: dict) -> None:
+        self.store, self.agent, self.setup, self.config = store, agent, setup, config
+        state = store.load_state()
+        if state is None:
+            self.iteration, self.version, self.next_segment = 0, 0, 0
+            self.history = {"return": [], "update_seconds": [], "sample_seconds": [], "thetas": [
+                agent.theta.tolist()], "visitation": {}, "guard": [], "calibration": []}
+        else:
+            self.iteration, self.version, self.history = state["iteration"], state["version"], state["history"]
+            self.next_segment = state["next_episode"]
+            agent.dpo.theta = np.asarray(state["theta"], float)
+            if agent.loop.guard is not None:
+                agent.loop.guard.load_state_dict(state["guard"])
+            if state["grid_low"] is not None:
+                agent.dpo.grid.set_bounds(np.asarray(state["grid_low"]), np.asarray(state["grid_high"]))
+        self.batch = store.episodes(self.iteration)  # segment index (or first step of a window) -> record
+        if self.batch:  # segments stored after the last state: collected already (unused for windows)
+            self.next_segment = max(self.next_segment, max(self.batch) + 1)
+        self.versions = store.load_versions()  # every policy version the controller announced: the audit's key
+
+    def add_version(self, data) -> None:
+        version = int(data[0])
+        if version not in self.versions:
+            self.versions[version] = list(data[1:])
+            self.store.save_versions(self.versions)
+
+    @property
+    def done(self) -> bool:
+        return self.iteration >= self.config["iterations"]
+
+    def store_segment(self, key: int, record: dict) -> None:
+        self.store.save_episode(self.iteration, key, record)
+        self.batch[key] = record
+
+    def save(self) -> None:
+        grid = self.agent.dpo.grid
+        self.store.save_state({
+            "iteration": self.iteration, "version": self.version, "next_episode": self.next_segment,
+            "theta": self.agent.theta.tolist(),
+            "grid_low": None if grid.low is None else grid.low.tolist(),
+            "grid_high": None if grid.high is None else grid.high.tolist(), "history": self.history,
+            "guard": None if self.agent.loop.guard is None else self.agent.loop.guard.state_dict()})
+
+    def record(self, rollout: Rollout, step: Step, theta_before: np.ndarray, proposed: np.ndarray, accepted: bool,
+               reason: str, update_seconds: float, sample_seconds: float) -> float:
+        """Close the iteration; a θ the controller did not take is undone in the learner too. Its mean return."""
+        if accepted:
+            self.version += 1
+        elif not np.array_equal(proposed, theta_before):
+            self.agent.dpo.theta = theta_before  # the controller keeps the old θ: so does the learner
+        mean_return = float(np.mean(self.setup.returns(rollout)))
+        self.store.save_theta_record(self.iteration, {
+            "iteration": self.iteration, "theta": proposed.tolist(), "accepted": accepted, "reason": reason,
+            "version": self.version, "return": mean_return, "update_seconds": update_seconds,
+            "decision": step.decision, "guard_reason": step.reason,
+            "report": None if step.report is None else step.report.as_dict()})
+        h = self.history
+        entry, calibrated = step_records(self.iteration, step)
+        h["guard"] += [entry] if entry else []
+        h["calibration"] += [calibrated] if calibrated else []
+        h["return"].append(mean_return)
+        h["update_seconds"].append(update_seconds)
+        h["sample_seconds"].append(sample_seconds)
+        h["thetas"].append(self.agent.theta.tolist())
+        if self.iteration in (0, self.config["iterations"] - 1):
+            h["visitation"]["first" if self.iteration == 0 else "last"] = \
+                self.agent.visitation(rollout, self.config["report"]["visitation_dims"]).tolist()
+        self.iteration += 1
+        self.batch = {}
+        self.save()
+        return mean_return
+
+    def references(self) -> dict:
+        """θ0's return without and with the fault on this seed's episodes (offline sim runs, cached in the run)."""
+        cached = self.store.root / "references.json"
+        refs = read_json(cached)
+        if refs is None:
+            refs = robot_references(self.config, int(self.config["seed"]), np.asarray(self.history["thetas"][0]))
+            write_json(cached, refs)
+        return refs
+
+    def progress_line(self, note: str, references: dict) -> str:
+        ret, seconds = self.history["return"][-1], self.history["update_seconds"][-1]
+        return (f"iter {self.iteration:>4}/{self.config['iterations']}  return {ret:7.3f}  "
+                f"recovery {recovery_text(ret, references)}  update {seconds * 1000:7.1f} ms  "
+                f"θ version {self.version}{note}")
+
+    def last_return(self) -> Optional[float]:
+        return self.history["return"][-1] if self.history["return"] else None
