@@ -6,7 +6,8 @@ sim_bridge:
     seed: 0
     mode: lockstep            # lockstep | realtime
     realtime_factor: 1.0
-    episode_steps: 200        # lockstep: hold after this many steps until ~/reset (0: never)
+    episode_steps: 200        # lockstep: hold after this many steps until ~/reset or ~/proceed (0: never);
+                              # continuous batches: episodes × steps (2000), the learner then proceeds
     frame_skip: 10
     goal_radius: 0.3
     goal_bonus: 1.0
@@ -30,5 +31,6 @@ learner:
     seed: 0
     iterations: 100
     batch_mode: episodic      # episodic | continuous
-    algo: dpo                 # dpo (thesis settings) | dpo-nav (navigation-sensor grid, docs/results.md)
+    sim_holds: true           # the sim holds after every episode or segment (lockstep): release it when done
+    algo: dpo                 # dpo (one setting for every fault) | dpo-thesis | dpo-nav (docs/results.md)
     set: [""]                 # section.key=value overrides of config/tasks/robot_adaptation.yaml

@@ -40,7 +40,8 @@ from .tasks.robot import task_world
 
 MANAGED = ("controller", "learner")  # lifecycle nodes, brought up in start order and down in reverse
 CONTROLLER_READERS = 2  # per sensor topic: publisher_identity's hidden reader and its doorbell
-DISCOVERY_S = 2.0  # how long to look for nodes of the same names before starting any
+DISCOVERY_S = 2.0
+BACKGROUND_NICENESS = {"learner": 10, "recorder": 5}  # nice values: the control loop comes first  # how long to look for nodes of the same names before starting any
 
 
 def build_config(args) -> dict:
@@ -99,11 +100,16 @@ def stop(processes: dict, timeout: float = 10.0) -> None:
 
 
 def launch(name: str, command: list[str], env: dict, logs: Path) -> subprocess.Popen:
-    """A node process in its own session: Ctrl-C reaches bringup only, which takes the nodes down in order."""
+    """A node process in its own session: Ctrl-C reaches bringup only, which takes the nodes down in order.
+
+    The learner's updates and the recorder's writes yield the cores to the control loop (sim_bridge and
+    controller): in realtime they would otherwise delay commands; in lockstep nothing else runs meanwhile.
+    """
     log = open(logs / f"{name}.log", "ab")
     stdout = subprocess.PIPE if name == "learner" else log
+    niceness = BACKGROUND_NICENESS.get(name, 0)
     return subprocess.Popen(command, env=env, stdout=stdout, stderr=log, start_new_session=True,
-                            text=name == "learner")
+                            text=name == "learner", preexec_fn=(lambda: os.nice(niceness)) if niceness else None)
 
 
 def relay(proc: subprocess.Popen, log_path: Path) -> threading.Thread:

@@ -38,6 +38,7 @@ from sensor_msgs.msg import Imu, MagneticField
 from std_srvs.srv import Trigger
 
 from dpo_ros.nodes.health import sim_health
+from dpo_ros.nodes.latency import CommandLatency
 from dpo_ros.nodes.ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, STREAM_QOS,
                                       diagnostic_array, spin_main, stamp)
 from dpo_ros.nodes.publisher_identity import IdentifiedSubscription
@@ -108,6 +109,7 @@ class SimBridge(Node):
         self.clipped_commands = 0
         self.waiting_since = self.reported_at = time.monotonic()  # lockstep: since the last advance or reset
         self.reported_step = 0
+        self.latency = CommandLatency()
         self.finished, self.exit_code = False, 0
         self.world.reset()
         self._startup_timer = self.create_timer(0.02, self._start_when_subscribed)
@@ -150,6 +152,7 @@ class SimBridge(Node):
             self.clipped_commands += 1
             self.get_logger().warn(f"command {action.tolist()} clipped to {clipped.tolist()}")
         if self.mode == "realtime":
+            self.latency.answered(step, time.perf_counter())
             if step >= self.command_step:  # an older answer arriving late changes nothing
                 self._execute(step, clipped)
             return
@@ -234,7 +237,8 @@ class SimBridge(Node):
         health = sim_health(mode=self.mode, step=self.step, steps_per_s=steps / elapsed,
                             realtime_factor=steps * self.dt_ns / 1e9 / elapsed, target_factor=self.realtime_factor,
                             rejected_commands=self.rejected_commands, foreign_commands=self.foreign_commands,
-                            waiting_for=waiting_for)
+                            waiting_for=waiting_for, latency_s=self.latency.since_last_report(),
+                            latency_summary=self.latency.summary(), dt_s=self.dt_ns / 1e9)
         self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
         if waiting_for and self.exit_code == STALLED_EXIT_CODE:
             self.finished = True  # one period after the ERROR went out, so that it reaches its subscribers
@@ -244,12 +248,20 @@ class SimBridge(Node):
 
     def _publish(self, reward: float) -> None:
         self.last_reward = reward
+        if self.mode == "realtime":
+            self.latency.published(self.step, time.perf_counter())
         t = stamp(*step_to_time(self.step, self.dt_ns))
         # Sensors first: they are the controller's critical path in lockstep; reward and clock feed the learner.
         for pub, msg in zip(self.sensor_pubs, sensor_messages(self.world.sensor_readings(), t)):
             pub.publish(msg)
         self.pub_reward.publish(reward_message(t, reward, self.episode, self.steps_in_episode))
         self.pub_clock.publish(Clock(clock=t))
+
+
+    def destroy_node(self) -> None:
+        if self.mode == "realtime":
+            print(f"command latency over the run: {self.latency.summary()}", flush=True)  # the node's log
+        super().destroy_node()
 
 
 def main(args=None) -> int:

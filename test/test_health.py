@@ -30,6 +30,9 @@ def test_controller_levels(change, level, words):
     ({"mode": "realtime", "realtime_factor": 0.5}, WARN, "0.50× real time"),
     ({"mode": "realtime", "realtime_factor": 0.95}, OK, "realtime"),
     ({"waiting_for": "waited 61 s for ~/reset", "foreign_commands": 1}, ERROR, "stalled: waited 61 s for ~/reset"),
+    ({"mode": "realtime", "realtime_factor": 1.0, "latency_s": [0.001, 0.019]}, OK, "realtime"),
+    ({"mode": "realtime", "realtime_factor": 1.0, "latency_s": [0.001, 0.021, 0.5]}, WARN,
+     "2 command(s) arrived later than one control step (20 ms)"),
 ])
 def test_sim_levels(change, level, words):
     health = sim_health(**{**SIM, **change})

@@ -15,6 +15,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomic
 from sensor_msgs.msg import Imu, MagneticField
 from std_msgs.msg import Float64MultiArray
 
+from dpo_ros.bench.learner_speed import replay_offline
 from dpo_ros.bringup import MANAGED, node_commands
 from dpo_ros.core import LinearPolicy
 from dpo_ros.experiments.config import resolve_config
@@ -53,6 +54,7 @@ def test_lockstep_run_is_bit_identical_to_the_offline_runner_and_audits_clean(tm
     assert "iter    3/3" in done.stdout and "0 mismatches, 0 random actions" in done.stdout
     thetas, returns, rewards = offline_run(3)
     assert json.loads((out / "thetas_seed0.json").read_text()) == thetas  # every θ of the sequence, bit for bit
+    assert len(replay_offline(out)[0]) == 3  # the learner bench's replay repeats the run's updates (θ checked)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["curves"]["return"] == [returns]  # the return curve, bit for bit
     stored = list(RunStore(out).all_episodes())

@@ -1,4 +1,4 @@
-"""``python -m dpo_ros.bench [update|world|ros|guard]``: runnable benchmarks, ratios against same-run baselines.
+"""``python -m dpo_ros.bench [update|world|ros|latency|learner|guard]``: runnable benchmarks, ratios against same-run baselines.
 
 Without a sub-command every benchmark runs.
 """
@@ -29,13 +29,29 @@ def _ros(args) -> None:
     ros_system.run(args.domain_id)
 
 
+def _latency(args) -> None:
+    from . import ros_system
+
+    r = ros_system.realtime_latency(args.domain_id, args.steps, factor=args.realtime_factor)
+    print(f"latency: realtime sensor→command median {r['median_ms']:.2f} ms, p99 {r['p99_ms']:.2f} ms, max "
+          f"{r['max_ms']:.2f} ms over {r['samples']} steps ({r['unanswered']} unanswered), the learner updating "
+          f"{r['updates']} times meanwhile (median update {r['update_median_s']:.2f} s)", flush=True)
+
+
+def _learner(args) -> None:
+    from . import learner_speed
+
+    learner_speed.run(args.domain_id, args.iterations, tuple(args.set))
+
+
 def _guard(args) -> None:
     from . import guard_rates
 
     guard_rates.run(range(args.first_seed, args.first_seed + args.seeds), args.iterations)
 
 
-BENCHES = {"update": _update, "world": _world, "ros": _ros, "guard": _guard}
+BENCHES = {"update": _update, "world": _world, "ros": _ros, "learner": _learner, "guard": _guard}
+ALSO = {"latency": _latency}  # part of ros, on its own
 
 
 def main(argv=None) -> int:
@@ -51,13 +67,21 @@ def main(argv=None) -> int:
     world.add_argument("--steps", type=int, default=20_000)
     ros = sub.add_parser("ros", help="lockstep steps/s vs a bare ping-pong, realtime latency")
     ros.add_argument("--domain-id", type=int, default=90)
+    latency = sub.add_parser("latency", help="realtime sensor→command latency with the learner updating")
+    latency.add_argument("--steps", type=int, default=10_000)
+    latency.add_argument("--realtime-factor", type=float, default=1.0)
+    latency.add_argument("--domain-id", type=int, default=70)
+    learner = sub.add_parser("learner", help="the ROS learner's update time vs the same updates offline")
+    learner.add_argument("--iterations", type=int, default=10)
+    learner.add_argument("--domain-id", type=int, default=72)
+    learner.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     guard = sub.add_parser("guard", help="the rollback guard on real robot batches: false alarms, detection time")
     guard.add_argument("--seeds", type=int, default=4)
     guard.add_argument("--first-seed", type=int, default=100)
     guard.add_argument("--iterations", type=int, default=100)
     args = parser.parse_args(argv)
     if args.what is not None:
-        BENCHES[args.what](args)
+        {**BENCHES, **ALSO}[args.what](args)
         return 0
     for name, bench in BENCHES.items():
         bench(parser.parse_args([name]))

@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional
 
+import numpy as np
+
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 
 
@@ -63,9 +65,14 @@ def learner_health(*, state: str, phase: str, iteration: int, iterations: int, l
 
 
 def sim_health(*, mode: str, step: int, steps_per_s: float, realtime_factor: float, target_factor: float,
-               rejected_commands: int, foreign_commands: int, waiting_for: Optional[str]) -> Health:
+               rejected_commands: int, foreign_commands: int, waiting_for: Optional[str],
+               latency_s=(), latency_summary: str = "", dt_s: float = 0.02) -> Health:
     values = {"mode": mode, "step": step, "steps/s": f"{steps_per_s:.1f}", "real-time factor": f"{realtime_factor:.3f}",
               "malformed commands refused": rejected_commands, "foreign commands refused": foreign_commands}
+    late = int(np.sum(np.asarray(latency_s) > dt_s))
+    if mode == "realtime":
+        values["command latency over the run"] = latency_summary
+        values["commands later than a control step (last period)"] = late
     if waiting_for:
         level, message = ERROR, f"stalled: {waiting_for}"
     elif foreign_commands:
@@ -74,6 +81,8 @@ def sim_health(*, mode: str, step: int, steps_per_s: float, realtime_factor: flo
         level, message = WARN, f"refused {rejected_commands} malformed command(s)"
     elif mode == "realtime" and step and realtime_factor < 0.9 * target_factor:
         level, message = WARN, f"running at {realtime_factor:.2f}× real time, below the target {target_factor:g}×"
+    elif late:
+        level, message = WARN, f"{late} command(s) arrived later than one control step ({dt_s * 1000:g} ms)"
     else:
         level, message = OK, f"{mode}, step {step}"
     return Health("sim_bridge", level, message, values)

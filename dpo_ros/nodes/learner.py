@@ -67,15 +67,15 @@ class Learner(LifecycleNode):
         self.segments_per_batch = int(b["episodes"]) if self.episodic else 1
         self.segment_steps = int(b["steps"]) * (1 if self.episodic else int(b["episodes"]))
         self.setup = task_setup(self.config, int(self.config["seed"]))
-        self.agent = DPOAgent(self.config, self.setup)
-        self.progress = LearnerProgress(store, self.agent, self.setup, self.config)
+        self._load(store)
         self.dt_ns = WorldConfig.from_dict(task_world(self.config)).control_period_ns
         self.service_names = {name: f"/{value(node)}/{name}" for name, node in (
             ("reset", "sim_node"), ("proceed", "sim_node"), ("set_parameters", "controller_node"),
             ("get_parameters", "controller_node"))}
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dpo_update")
         self._references = self.pool.submit(self.progress.references)  # offline sim runs, off the executor
-        self.buffers, self.pending, self.phase, self.active = StepBuffers(), None, "unconfigured", False
+        self.buffers, self.pending, self.phase = StepBuffers(), None, "unconfigured"
+        self.active = self.paused = False
         self.exit_code, self.finished, self.stale, self.released, self.computed = 0, False, 0, -1, None
         self.rejected, self.update_seconds, self.settle_seconds = None, None, value("settle_seconds")
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
@@ -84,21 +84,39 @@ class Learner(LifecycleNode):
         self.get_logger().info(f"run {store.root}: iteration {p.iteration}/{self.config['iterations']}, policy "
                                f"version {p.version}, {len(p.batch)} segment(s) of this batch stored; unconfigured")
 
+    def _load(self, store) -> None:
+        """The agent and the run's progress as stored: at start, and after a cleanup (as a restart would)."""
+        self.agent = DPOAgent(self.config, self.setup)
+        self.progress = LearnerProgress(store, self.agent, self.setup, self.config)
+
     # -- lifecycle --------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         b = self.buffers
-        self.create_subscription(Float64MultiArray, "transitions", lambda m: b.add_transition(m.data), HISTORY_QOS)
-        self.create_subscription(Vector3Stamped, "reward", lambda m: b.add_reward(
-            time_to_step(m.header.stamp.sec, m.header.stamp.nanosec, self.dt_ns), m.vector.x, int(m.vector.y),
-            int(m.vector.z)), HISTORY_QOS)
-        self.create_subscription(Float64MultiArray, "policy_updates", lambda m: self.progress.add_version(m.data),
-                                 LATCHED_QOS)
+        self.wire = [
+            self.create_subscription(Float64MultiArray, "transitions", lambda m: b.add_transition(m.data), HISTORY_QOS),
+            self.create_subscription(Vector3Stamped, "reward", lambda m: b.add_reward(
+                time_to_step(m.header.stamp.sec, m.header.stamp.nanosec, self.dt_ns), m.vector.x, int(m.vector.y),
+                int(m.vector.z)), HISTORY_QOS),
+            self.create_subscription(Float64MultiArray, "policy_updates",
+                                     lambda m: self.progress.add_version(m.data), LATCHED_QOS)]
         # Service calls are asynchronous and polled by the tick: the single-threaded executor never blocks.
         self.clients_ = {name: self.create_client(SERVICE_TYPES[name], service)
                          for name, service in self.service_names.items()}
         self.settle_until, self.batch_started = time.monotonic() + self.settle_seconds, time.monotonic()
         self.phase = "settling"
-        self.create_timer(0.005, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.ticker = self.create_timer(0.005, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        for subscription in self.wire:
+            self.destroy_subscription(subscription)
+        for client in self.clients_.values():
+            self.destroy_client(client)
+        self.destroy_timer(self.ticker)
+        self.pool.submit(lambda: None).result()  # an update in flight ends; it is dropped with the rest
+        self._load(self.progress.store)
+        self.phase, self.pending, self.computed, self.buffers = "unconfigured", None, None, StepBuffers()
+        self.paused = False
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -128,7 +146,7 @@ class Learner(LifecycleNode):
             return
         if not self.active and self.phase in ("collecting", "paused", "updating"):
             self._pause()
-        elif self.phase == "paused":
+        elif self.paused and self.phase in ("collecting", "paused"):  # a release may have been under way
             self._resume()
         else:
             {"collecting": self._collect, "updating": self._finish_update, "pushing": self._finish_push,
@@ -138,7 +156,7 @@ class Learner(LifecycleNode):
         """Inactive: an update computed is kept for later; the simulator is released, what it sends dropped."""
         if self.phase == "updating":
             self.computed, self.pending = self.pending, None
-        self.phase = "paused"
+        self.phase, self.paused = "paused", True
         self._release_if_holding(any_segment=True)
         self.buffers.forget_before(self.buffers.latest_step())
 
@@ -146,7 +164,7 @@ class Learner(LifecycleNode):
         """Active again: what ran while paused is not counted; the batch goes on with what comes next."""
         self.progress.next_segment = max(self.progress.next_segment, self.buffers.latest_segment() + 1)
         self.buffers.forget_before(self.buffers.latest_step() + (0 if self.held else 1))  # keep a hold in sight
-        self.phase, self.buffers.fresh = "collecting", True
+        self.phase, self.buffers.fresh, self.paused = "collecting", True, False
         if self.computed is not None:
             self.phase, self.pending, self.computed = "updating", self.computed, None
 

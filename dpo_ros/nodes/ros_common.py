@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ctypes
+import gc
 import os
 import signal
 import sys
@@ -75,6 +76,9 @@ def spin_main(make_node: Callable[[list], object], args=None, drain_on_signal: b
     code = 0
     try:
         node = make_node(rclpy.utilities.remove_ros_args(argv))
+        # What start-up allocated (modules, models, configs) is never garbage: the collector stops scanning it,
+        # which shortens the full collections that would otherwise pause a control step.
+        gc.freeze()
         if drain_on_signal:
             for signum in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(signum, lambda *_: node.finish_soon())
