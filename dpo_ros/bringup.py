@@ -40,8 +40,8 @@ from .tasks.robot import task_world
 
 MANAGED = ("controller", "learner")  # lifecycle nodes, brought up in start order and down in reverse
 CONTROLLER_READERS = 2  # per sensor topic: publisher_identity's hidden reader and its doorbell
-DISCOVERY_S = 2.0
-BACKGROUND_NICENESS = {"learner": 10, "recorder": 5}  # nice values: the control loop comes first  # how long to look for nodes of the same names before starting any
+DISCOVERY_S = 2.0  # how long to look for nodes of the same names before starting any
+BACKGROUND_NICENESS = {"recorder": 5}  # the control loop comes first (the learner nices its update thread)
 
 
 def build_config(args) -> dict:
@@ -102,8 +102,8 @@ def stop(processes: dict, timeout: float = 10.0) -> None:
 def launch(name: str, command: list[str], env: dict, logs: Path) -> subprocess.Popen:
     """A node process in its own session: Ctrl-C reaches bringup only, which takes the nodes down in order.
 
-    The learner's updates and the recorder's writes yield the cores to the control loop (sim_bridge and
-    controller): in realtime they would otherwise delay commands; in lockstep nothing else runs meanwhile.
+    The recorder's writes yield the cores to the control loop (sim_bridge and controller), as the learner's
+    update thread does: in realtime they would otherwise delay commands.
     """
     log = open(logs / f"{name}.log", "ab")
     stdout = subprocess.PIPE if name == "learner" else log

@@ -173,6 +173,31 @@ def test_continuous_lockstep_run_is_bit_identical_to_the_offline_runner(tmp_path
     assert any(theta != thetas[0] for theta in thetas[1:])  # θ moved: the comparison has something to compare
 
 
+def test_realtime_continuous_run_learns_from_unbroken_windows_of_one_policy_version(tmp_path):
+    # Realtime: the robot moves on under the old θ while the learner updates; a batch is the first unbroken
+    # window of the new version, and the simulator reports the command latency of the whole run.
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
+            "--batch-mode", "continuous", "--mode", "realtime", "--realtime-factor", "4",
+            "--domain-id", str(new_domain()), *[a for s in SMALL for a in ("--set", s)]]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=240, cwd=ROOT)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["audit"]["mismatches"] == 0 and summary["summary"]["random_actions"] == 0
+    previous_end, previous_version = -1, 0
+    for iteration in range(3):
+        (window,) = sorted((out / "batches" / f"{iteration:04d}").glob("episode_*.npz"))
+        record = np.load(window)
+        assert len(record["steps"]) == 2 * 40 and np.all(np.diff(record["steps"]) == 1)
+        (version,) = np.unique(record["versions"])  # one policy version per window (an update may keep θ)
+        assert previous_version <= version <= iteration
+        previous_version = version
+        assert np.array_equal(record["next_observations"][:-1], record["observations"][1:])  # never reset
+        assert record["steps"][0] > previous_end  # windows neither overlap nor repeat
+        previous_end = record["steps"][-1]
+    assert "command latency over the run: median" in (out / "logs" / "sim_bridge.log").read_text()
+
+
 def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
     out, domain = tmp_path / "run", new_domain()
     config = resolve_config("robot-adaptation", "dpo", SMALL)

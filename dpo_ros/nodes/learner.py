@@ -21,6 +21,8 @@ transient-local history of the topics.
 from __future__ import annotations
 
 import argparse
+import os
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -51,6 +53,7 @@ from .theta_push import ThetaPush
 from .wire import time_to_step
 
 MAX_STALE_SEGMENTS = 3
+UPDATE_NICENESS = 10
 SERVICE_TYPES = {"reset": Trigger, "proceed": Trigger, "get_parameters": GetParameters,
                  "set_parameters": SetParameters}
 NOTES = {"rollback": "  (rollback)", "hold": "  (holding)"}
@@ -72,7 +75,9 @@ class Learner(LifecycleNode):
         self.service_names = {name: f"/{value(node)}/{name}" for name, node in (
             ("reset", "sim_node"), ("proceed", "sim_node"), ("set_parameters", "controller_node"),
             ("get_parameters", "controller_node"))}
-        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dpo_update")
+        # The updates yield the cores to the control loop (sim_bridge, controller): a realtime robot moves meanwhile.
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dpo_update", initializer=lambda:
+                                       os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), UPDATE_NICENESS))
         self._references = self.pool.submit(self.progress.references)  # offline sim runs, off the executor
         self.buffers, self.pending, self.phase = StepBuffers(), None, "unconfigured"
         self.active = self.paused = False
@@ -135,7 +140,7 @@ class Learner(LifecycleNode):
 
     # -- the state machine ---------------------------------------------------
     def _tick(self) -> None:
-        if self.phase == "done" or self.phase == "settling" and time.monotonic() < self.settle_until:
+        if self.phase in ("done", "unconfigured") or self.phase == "settling" and time.monotonic() < self.settle_until:
             return
         if self.phase == "settling":
             self.phase = "collecting"
