@@ -75,9 +75,11 @@ class Learner(LifecycleNode):
         self.service_names = {name: f"/{value(node)}/{name}" for name, node in (
             ("reset", "sim_node"), ("proceed", "sim_node"), ("set_parameters", "controller_node"),
             ("get_parameters", "controller_node"))}
-        # The updates yield the cores to the control loop (sim_bridge, controller): a realtime robot moves meanwhile.
+        # Realtime, the updates yield the cores to the control loop (the robot moves meanwhile); in lockstep the
+        # world waits for them, so they run at full priority (niced, they took 2.9× as long under a load of 6).
+        niceness = 0 if value("sim_holds") else UPDATE_NICENESS
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dpo_update", initializer=lambda:
-                                       os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), UPDATE_NICENESS))
+                                       os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), niceness))
         self._references = self.pool.submit(self.progress.references)  # offline sim runs, off the executor
         self.buffers, self.pending, self.phase = StepBuffers(), None, "unconfigured"
         self.active = self.paused = False
