@@ -39,7 +39,7 @@ from .ros_client import NodeMissing, session
 from .tasks.robot import task_world
 
 MANAGED = ("controller", "learner")  # lifecycle nodes, brought up in start order and down in reverse
-CONTROLLER_READERS = 2  # per sensor topic: publisher_identity's hidden reader and its doorbell
+IDENTIFIED_READERS = 2  # per topic a node reads with publisher identity: the hidden reader and its doorbell
 DISCOVERY_S = 2.0  # how long to look for nodes of the same names before starting any
 BACKGROUND_NICENESS = {"recorder": 5}  # the control loop comes first (the learner nices its update thread)
 
@@ -66,11 +66,12 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
     commands = {  # start order
         "recorder": py + ["dpo_ros.nodes.recorder", "--ros-args", "-p", f"bag:={run_dir / 'bag'}"],
         "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true",
-                            "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}"],
+                            "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}",
+                            "-p", f"wait_for_command_readers:={IDENTIFIED_READERS + record}"],
         "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
                             "-p", f"episode_steps:={segment if lockstep else 0}", "-p", f"realtime_factor:={realtime_factor}",
                             "-p", f"wait_timeout:={float(wait_timeout)}",
-                            "-p", f"wait_for_subscribers:={CONTROLLER_READERS + record}", *world],
+                            "-p", f"wait_for_subscribers:={IDENTIFIED_READERS + record}", *world],
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true",
                          "-p", f"run_dir:={run_dir}", "-p", f"sim_holds:={str(lockstep).lower()}"],
     }

@@ -1,6 +1,5 @@
 """bringup's and the learner's command line: one source of truth for every config value."""
 import json
-import subprocess
 import time
 
 import pytest

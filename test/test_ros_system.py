@@ -82,15 +82,18 @@ def check_bag(out, run_audit):
         counts = {c.topic: c.msgcount for c in reader.connections}
         assert set(counts) == set(TOPICS)
         imu_stamps = {m.header.stamp.nanosec + 10**9 * m.header.stamp.sec for m in bag_messages(reader, "/imu")}
+        commands, executed_stamps = ({m.header.stamp.nanosec + 10**9 * m.header.stamp.sec
+                                      for m in bag_messages(reader, topic)}
+                                     for topic in ("/cmd_vel", "/sim_bridge/executed_cmd_vel"))
     executed = counts["/sim_bridge/executed_cmd_vel"]
     assert executed == run_audit["commands_checked"]  # episodic lockstep: each stored step executed once
     assert counts["/transitions"] == len(imu_stamps)  # one policy action per observation
     for topic in ("/magnetic_field", "/velocity", "/goal_compass", "/reward", "/clock"):
         assert counts[topic] == counts["/imu"] >= len(imu_stamps), topic
     assert counts["/policy_updates"] == len(RunStore(out).load_versions())
-    # cmd_vel is volatile: commands the controller sent before the recorder's reader matched its writer (the
-    # first steps, often) are not in the bag. What the simulator executed is, complete: checked exactly above.
-    assert counts["/cmd_vel"] > 0 and counts["/diagnostics"] >= 1
+    # The controller answers only once the simulator's and the recorder's cmd_vel readers have matched its writer,
+    # so every command the simulator executed is in the bag as sent (answers to held observations come on top).
+    assert executed_stamps <= commands and counts["/cmd_vel"] >= executed and counts["/diagnostics"] >= 1
     bag = audit_bag(out / "bag")
     assert (bag["commands_checked"], bag["mismatches"], bag["random_actions"]) == (executed, 0, 0)
     done = subprocess.run([sys.executable, "-m", "dpo_ros.audit", "--bag", str(out / "bag")], capture_output=True,

@@ -10,7 +10,7 @@ from dpo_ros.nodes.run_store import RunStore
 from dpo_ros.nodes.theta_validation import validate_theta
 from dpo_ros.nodes.wire import (MalformedMessage, decode_command, decode_transition, encode_transition,
                                 fill_command, step_to_time, time_to_step)
-from sim_bridge.world import World, observation_from_sensors
+from sim_bridge.world import World
 
 CURRENT = np.arange(18, dtype=float).reshape(2, 9)
 

@@ -61,6 +61,8 @@ class Controller(LifecycleNode):
         self.declare_parameter("dt", 0.02, ParameterDescriptor(read_only=True, description="control step (s)"))
         self.declare_parameter("sim_node", "sim_bridge", ParameterDescriptor(
             read_only=True, description="the only node whose sensor data the controller acts on"))
+        self.declare_parameter("wait_for_command_readers", 0, ParameterDescriptor(read_only=True, description=(
+            "matched cmd_vel readers before the first answer: none of them (simulator, recorder) misses one")))
         self.policy = LinearPolicy(COLS, -np.ones(ROWS), np.ones(ROWS))
         initial, reason = validate_theta(self.get_parameter("theta").value, np.zeros((ROWS, COLS)), np.inf)
         if initial is None:
@@ -95,6 +97,8 @@ class Controller(LifecycleNode):
         self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
         self.last_data = time.monotonic()
         self.last_step, self.stopped, self.last_command = None, False, None
+        self.command_readers = self.get_parameter("wait_for_command_readers").value
+        self.readers_matched = self.command_readers == 0
         self.watchdog = self.create_timer(0.05, self._watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.configured = True
         self.get_logger().info("configured: inactive, holding (commanding zero)")
@@ -179,6 +183,10 @@ class Controller(LifecycleNode):
         return on_sensor
 
     def _add(self, source: str, header_stamp, readings: dict) -> None:
+        if not self.readers_matched:  # the simulator repeats an unanswered observation: nothing is lost
+            self.readers_matched = self.pub_cmd.get_subscription_count() >= self.command_readers
+            if not self.readers_matched:
+                return
         t_ns = stamp_ns(header_stamp)
         if source == "goal_compass" and self.last_command is not None and t_ns == stamp_ns(
                 self.last_command.header.stamp):
