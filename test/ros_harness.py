@@ -66,3 +66,13 @@ def start_active_controller(params: dict, domain: int, log: Path) -> subprocess.
     with session(domain, "test_lifecycle_manager") as manager:
         bring_up(manager, ["/controller"], timeout=30.0)
     return proc
+
+
+def read_to_first_iteration(bringup: subprocess.Popen) -> list[str]:
+    """bringup's output lines up to its first progress line (asserted, with what it printed otherwise)."""
+    lines = []
+    for line in bringup.stdout:
+        lines.append(line)
+        if line.startswith("iter    1/"):
+            return lines
+    raise AssertionError("".join(lines) + bringup.stderr.read())

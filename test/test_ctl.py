@@ -7,7 +7,7 @@ import time
 
 from dpo_ros import ctl
 from dpo_ros.nodes.run_store import RunStore
-from ros_harness import ROOT, new_domain, start, start_active_controller, stop
+from ros_harness import ROOT, new_domain, read_to_first_iteration, start, start_active_controller, stop
 
 
 def run(capsys, domain, *args):
@@ -60,11 +60,7 @@ def test_ctl_pause_stops_learning_and_resume_continues_the_same_run(tmp_path, ca
          "--out", str(out), "--domain-id", str(domain), "--set", "batch.episodes=2", "--set", "batch.steps=40",
          "--set", "reference.episodes=1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
-        lines = []
-        for line in bringup.stdout:
-            lines.append(line)
-            if line.startswith("iter    1/"):
-                break
+        lines = read_to_first_iteration(bringup)
         paused = run(capsys, domain, "pause")
         assert paused[:2] == (0, "/learner: inactive\n"), "".join(lines) + paused[2]
         paused = learner_and_controller_status(capsys, domain)

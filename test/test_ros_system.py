@@ -26,7 +26,8 @@ from dpo_ros.lifecycle_manager import bring_up
 from dpo_ros.nodes.run_store import RunStore
 from dpo_ros.ros_client import session
 from dpo_ros.nodes.wire import decode_command, fill_command
-from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, start_active_controller, stop
+from ros_harness import (ROOT, call, new_domain, probe_node, read_to_first_iteration, ros_env, start,
+                         start_active_controller, stop)
 
 DT_NS = 20_000_000
 LOADED_S = 30.0  # service answers on a machine shared with other jobs (seen: > 10 s under load 10+)
@@ -604,12 +605,7 @@ def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
             *[a for s in SMALL for a in ("--set", s)]]
     bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
-        lines = []
-        for line in bringup.stdout:
-            lines.append(line)
-            if line.startswith("iter    1/"):
-                break
-        assert lines and lines[-1].startswith("iter    1/"), "".join(lines) + bringup.stderr.read()
+        read_to_first_iteration(bringup)
         (learner,) = [pid for pid in children_of(bringup.pid)
                       if b"dpo_ros.nodes.learner" in Path(f"/proc/{pid}/cmdline").read_bytes()]
         os.kill(learner, signal.SIGSTOP)  # a learner that never asks for the next episode
