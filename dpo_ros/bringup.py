@@ -26,6 +26,8 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
 from sim_bridge.world import WORLD_KEYS, WorldConfig
 
 from .experiments.agents import DPO_VARIANTS
@@ -53,7 +55,9 @@ def build_config(args) -> dict:
 
 
 def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float,
-                  wait_timeout: float = 60.0, record: bool = True) -> dict[str, list[str]]:
+                  wait_timeout: float = 60.0, record: bool = True, resume: dict | None = None) -> dict[str, list[str]]:
+    """The node processes' command lines; ``resume`` (``RunStore.resume_point``) continues a stored run: the
+    controller with its θ and version, the simulator past its episodes and steps."""
     py = [sys.executable, "-m"]
     batch, lockstep = config["batch"], mode == "lockstep"
     # Lockstep: the world holds after every episode (episodic) or batch segment (continuous) until the learner
@@ -61,17 +65,20 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
     segment = batch["steps"] * (1 if batch["mode"] == "episodic" else batch["episodes"])
     settings = task_world(config)
     world = [arg for key in WORLD_KEYS for arg in ("-p", f"{key}:={json.dumps(settings[key])}")]
-    theta = robot_theta0(config["policy"]["theta0"]).ravel().tolist()
+    resume = resume or {"theta": None, "version": 0, "episode": 0, "step": 0}
+    theta = np.ravel(resume["theta"] or robot_theta0(config["policy"]["theta0"])).tolist()
     dt = WorldConfig.from_dict(settings).control_period_ns / 1e9
     commands = {  # start order
         "recorder": py + ["dpo_ros.nodes.recorder", "--ros-args", "-p", f"bag:={run_dir / 'bag'}"],
         "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true",
                             "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}",
-                            "-p", f"wait_for_command_readers:={IDENTIFIED_READERS + record}"],
+                            "-p", f"wait_for_command_readers:={IDENTIFIED_READERS + record}",
+                            "-p", f"first_version:={resume['version']}"],
         "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
                             "-p", f"episode_steps:={segment if lockstep else 0}", "-p", f"realtime_factor:={realtime_factor}",
                             "-p", f"wait_timeout:={float(wait_timeout)}",
-                            "-p", f"wait_for_subscribers:={IDENTIFIED_READERS + record}", *world],
+                            "-p", f"wait_for_subscribers:={IDENTIFIED_READERS + record}", *world,
+                            "-p", f"first_episode:={resume['episode']}", "-p", f"first_step:={resume['step']}"],
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true",
                          "-p", f"run_dir:={run_dir}", "-p", f"sim_holds:={str(lockstep).lower()}"],
     }
@@ -163,7 +170,7 @@ def run(args) -> int:
     out = Path(args.out)
     requested = build_config(args)  # before anything is written: a bad command line leaves no run directory
     store = RunStore(out)
-    config = store.load_config()
+    config, resume = store.load_config(), None
     if config is None:
         config = requested
         store.save_config(config)
@@ -172,11 +179,14 @@ def run(args) -> int:
         if state.get("iteration", 0) >= config["iterations"] and (out / "summary.json").exists():
             print(f"{out} holds a finished run; nothing to do", flush=True)
             return _report(out, 0.0)
-        print(f"resuming the run in {out} (its stored config wins over the command line)", flush=True)
+        resume = store.resume_point()
+        print(f"resuming the run in {out} at policy version {resume['version']}, episode {resume['episode']} (its "
+              "stored config wins over the command line; the world goes on from a new start)", flush=True)
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     env = ros_environment(args.domain_id)
-    commands = node_commands(config, out, args.mode, args.realtime_factor, args.wait_timeout, not args.no_recorder)
+    commands = node_commands(config, out, args.mode, args.realtime_factor, args.wait_timeout, not args.no_recorder,
+                             resume)
     with session(args.domain_id, "bringup") as manager:
         clash = sorted(manager.node_names(DISCOVERY_S) & {f"/{name}" for name in commands})
         if clash:
@@ -218,8 +228,9 @@ def _report(out: Path, seconds: float) -> int:
     recovery = "n/a" if s["recovery"] is None else f"{s['recovery']:.2f}"
     print(f"done in {seconds:.0f} s: final return {s['return_final']:.3f}, recovery {recovery}; audit: "
           f"{audit['commands_checked']} commands, {audit['mismatches']} mismatches, {audit['random_actions']} random "
-          f"actions; results in {out}: summary.json, audit.json, figure.png, logs/, bag/ (rosbag2, MCAP: "
-          f"python -m dpo_ros.audit --bag {out / 'bag'})", flush=True)
+          f"actions; results in {out}: summary.json, audit.json, figure.png, logs/, "
+          f"{', '.join(b.name + '/' for b in sorted(out.glob('bag*')))} (rosbag2, MCAP: python -m dpo_ros.audit "
+          f"--bag {out / 'bag'})", flush=True)
     return 0 if audit["random_actions"] == 0 else 1
 
 

@@ -67,6 +67,9 @@ class SimBridge(Node):
             description="the only node whose cmd_vel commands are executed"))
         self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
             description="subscribers every sensor topic must have before the first observation"))
+        self.declare_parameter("first_episode", 0, ParameterDescriptor(read_only=True, description=(
+            "index of the first episode, and its first step, for a run that goes on after a restart")))
+        self.declare_parameter("first_step", 0, ParameterDescriptor(read_only=True))
         for name in WORLD_KEYS:
             # Only the fault may change at run time; the other constants shape the world when it is built.
             descriptor = (ParameterDescriptor(
@@ -75,7 +78,7 @@ class SimBridge(Node):
             self.declare_parameter(name, getattr(world_defaults, name), descriptor)
         p = {name: self.get_parameter(name).value for name in
              ("seed", "mode", "realtime_factor", "episode_steps", *WORLD_KEYS, "wait_timeout", "controller_node",
-              "wait_for_subscribers")}
+              "wait_for_subscribers", "first_episode", "first_step")}
         if p["mode"] not in MODES:
             raise ValueError(f"sim_bridge mode must be one of {MODES}, got {p['mode']!r}")
         if not p["realtime_factor"] > 0:
@@ -99,8 +102,8 @@ class SimBridge(Node):
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
 
-        self.step = 0  # control steps since start; stamps are step · dt
-        self.episode = 0
+        self.step = int(p["first_step"])  # control steps since the run's start; stamps are step · dt
+        self.episode = int(p["first_episode"])
         self.steps_in_episode = 0
         self.command, self.command_step = np.zeros(2), -1  # last valid command (zero-order hold), its step
         self.commands_seen = 0
@@ -111,7 +114,9 @@ class SimBridge(Node):
         self.reported_step = 0
         self.latency = CommandLatency()
         self.finished, self.exit_code = False, 0
-        self.world.reset()
+        # A run going on after a restart cannot replay its world (goal draws depend on the path driven): its
+        # episodes from then on come from their own seed sequence, [seed, first_episode].
+        self.world.reset(seed=[int(p["seed"]), self.episode] if self.episode else None)
         self._startup_timer = self.create_timer(0.02, self._start_when_subscribed)
         self.get_logger().info(f"{self.mode} world, seed {p['seed']}, dt {self.dt_ns / 1e6:g} ms, "
                                f"compass offset {self.world.compass_offset_deg:g}°")

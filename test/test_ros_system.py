@@ -586,6 +586,38 @@ def test_bringup_killed_with_sigkill_leaves_no_node_behind(tmp_path):
         bringup.kill()
 
 
+def test_a_run_whose_whole_graph_was_killed_goes_on_when_bringup_is_started_again(tmp_path):
+    # Power lost, say: bringup and every node gone mid-run. Started again, bringup continues the run with the
+    # controller at the learner's θ and version and the simulator past every stored episode and step.
+    out, small = tmp_path / "run", [a for s in SMALL for a in ("--set", s)]
+    first = subprocess.Popen([sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "5",
+                              "--out", str(out), "--domain-id", str(new_domain()), *small],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        read_to_first_iteration(first)
+        while not list((out / "batches" / "0002").glob("episode_*.npz")):  # killed inside the third batch
+            assert first.poll() is None, first.stderr.read()
+            time.sleep(0.01)
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+    finally:
+        first.kill()
+    again = subprocess.run([sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--out", str(out),
+                            "--domain-id", str(new_domain())], capture_output=True, text=True, timeout=240, cwd=ROOT)
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "resuming the run" in again.stdout and "iter    5/5" in again.stdout
+    stored = [(it, ep) for it, ep, _ in RunStore(out).all_episodes()]
+    assert [it for it, _ in stored] == [0, 0, 1, 1, 2, 2, 3, 3, 4, 4]  # no batch lost or counted twice
+    assert all(b > a for (_, a), (_, b) in zip(stored, stored[1:]))  # episodes numbered on, never reused
+    steps = [record["steps"] for _, _, record in RunStore(out).all_episodes()]
+    assert all(b[0] > a[-1] for a, b in zip(steps, steps[1:]))  # steps too: the audit keys on them
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["audit"]["mismatches"] == 0 and summary["summary"]["random_actions"] == 0
+    assert summary["audit"]["commands_checked"] == 5 * 2 * 40
+    thetas = json.loads((out / "thetas_seed0.json").read_text())
+    assert len(thetas) == 6 and thetas[:3] == offline_run(2)[0]  # the part before the kill is the offline run's
+
+
 def test_bringup_refuses_a_domain_with_nodes_of_the_same_names(tmp_path):
     domain = new_domain()
     squatter = start("dpo_ros.nodes.controller", {}, domain, tmp_path / "other.log")

@@ -61,13 +61,15 @@ class Controller(LifecycleNode):
         self.declare_parameter("dt", 0.02, ParameterDescriptor(read_only=True, description="control step (s)"))
         self.declare_parameter("sim_node", "sim_bridge", ParameterDescriptor(
             read_only=True, description="the only node whose sensor data the controller acts on"))
+        self.declare_parameter("first_version", 0, ParameterDescriptor(
+            read_only=True, description="policy version of the initial θ (a run that goes on after a restart)"))
         self.declare_parameter("wait_for_command_readers", 0, ParameterDescriptor(read_only=True, description=(
             "matched cmd_vel readers before the first answer: none of them (simulator, recorder) misses one")))
         self.policy = LinearPolicy(COLS, -np.ones(ROWS), np.ones(ROWS))
         initial, reason = validate_theta(self.get_parameter("theta").value, np.zeros((ROWS, COLS)), np.inf)
         if initial is None:
             raise ValueError(f"initial theta rejected: {reason}")
-        self.theta, self.pending, self.version = initial, None, 0
+        self.theta, self.pending, self.version = initial, None, self.get_parameter("first_version").value
         self.executed = [initial]  # every version's θ: a rollback to one of them is exempt from the step bound
         self.dt_ns = int(round(self.get_parameter("dt").value * 1e9))
         self.sim = f"/{self.get_parameter('sim_node').value}"
@@ -83,7 +85,7 @@ class Controller(LifecycleNode):
         self.finished = False  # spin_main's loop ends after the shutdown transition
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"policy version 0, |θ|max {np.abs(self.theta).max():.3g}; unconfigured")
+        self.get_logger().info(f"policy version {self.version}, |θ|max {np.abs(self.theta).max():.3g}; unconfigured")
 
     # -- lifecycle --------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:

@@ -99,3 +99,12 @@ class RunStore:
 
     def save_versions(self, versions: dict[int, list]) -> None:
         write_json(self.root / "policy_versions.json", {str(k): v for k, v in sorted(versions.items())})
+
+    # -- a run that goes on after a restart of the whole graph --------------
+    def resume_point(self) -> dict:
+        """Where a restarted graph takes up the run: θ and policy version in force, next episode and step."""
+        state = self.load_state() or {}
+        stored = [(episode, int(record["steps"][-1])) for _, episode, record in self.all_episodes()]
+        return {"theta": state.get("theta"), "version": state.get("version", 0),
+                "episode": max([state.get("next_episode", 0), *(e + 1 for e, _ in stored)]),
+                "step": max([s for _, s in stored], default=-2) + 2}  # past every step stored, held ones too
