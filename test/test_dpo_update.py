@@ -64,8 +64,8 @@ def test_shifted_targets_reach_the_projection_through_the_config():
     targets = shifted_targets(nearest_optimal_targets(batch.actions, mdp.sample_cell, result.optimal), batch.actions,
                               CellIndex(batch, shifted.grid).sample_cell, policy.action_low, policy.action_high)
     cfg = shifted.config
-    fit = project(policy.features(batch.states), targets, policy.weights(THETA0), cfg.alpha, cfg.lam,
-                  cfg.projection_steps, policy.action_low, policy.action_high, cfg.projection_patience)
+    fit = project(policy.features(batch.states), targets, policy.weights(THETA0), cfg.lam, policy.action_low,
+                  policy.action_high)
     np.testing.assert_array_equal(theta_shifted, policy.theta_from_weights(fit.weights))
     assert not np.allclose(theta_shifted, theta_nearest, atol=1e-3)
 

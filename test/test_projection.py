@@ -5,7 +5,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dpo_ros.core import LinearPolicy, RBFPolicy
-from dpo_ros.core.projection import nearest_optimal_targets, project, shifted_targets
+from dpo_ros.bench.adam_projection import project_adam
+from dpo_ros.core.projection import clipped_loss, nearest_optimal_targets, project, shifted_targets
 
 
 # ---------------------------------------------------------------------------------------------
@@ -74,12 +75,12 @@ def test_lambda_zero_recovers_exactly_representable_target():
     phi = rng.normal(size=(50, 3))
     w_true = rng.normal(size=(3, 2))
     w0 = np.zeros((3, 2))
-    res = project(phi, phi @ w_true, w0, alpha=0.003, lam=0.0, steps=3000)
-    np.testing.assert_allclose(res.weights, w_true, atol=2e-4)
+    res = project(phi, phi @ w_true, w0, lam=0.0)
+    np.testing.assert_allclose(res.weights, w_true, atol=1e-12)
     assert res.rmse_before == pytest.approx(_rmse(phi, w0, phi @ w_true), rel=1e-12)
     assert res.rmse_after == pytest.approx(_rmse(phi, res.weights, phi @ w_true), abs=1e-9)
-    assert res.rmse_after < 1e-3
-    assert res.step_norm == pytest.approx(np.linalg.norm(w_true - w0), rel=1e-3)
+    assert res.rmse_after < 1e-12
+    assert res.step_norm == pytest.approx(np.linalg.norm(w_true - w0), rel=1e-12)
 
 
 def test_lambda_zero_recovers_least_squares_fit():
@@ -88,9 +89,9 @@ def test_lambda_zero_recovers_least_squares_fit():
     targets = phi @ rng.normal(size=(4, 1)) + rng.normal(size=(80, 1))
     w0 = rng.normal(size=(4, 1))
     ls = np.linalg.lstsq(phi, targets, rcond=None)[0]
-    res = project(phi, targets, w0, alpha=0.01, lam=0.0, steps=3000)
-    np.testing.assert_allclose(res.weights, ls, atol=1e-5)
-    assert res.rmse_after == pytest.approx(_rmse(phi, ls, targets), rel=1e-8)
+    res = project(phi, targets, w0, lam=0.0)
+    np.testing.assert_allclose(res.weights, ls, atol=1e-12)
+    assert res.rmse_after == pytest.approx(_rmse(phi, ls, targets), rel=1e-12)
 
 
 def test_large_lambda_keeps_theta():
@@ -102,7 +103,7 @@ def test_large_lambda_keeps_theta():
     w0 = rng.normal(size=(3, 2))
     residual = targets - phi @ w0
     grad0 = -(phi.T @ residual / len(phi)) / _rmse(phi, w0, targets)
-    res = project(phi, targets, w0, alpha=0.01, lam=2 * np.linalg.norm(grad0), steps=500)
+    res = project(phi, targets, w0, lam=2 * np.linalg.norm(grad0))
     assert res.step_norm == 0.0
     np.testing.assert_array_equal(res.weights, w0)
     assert res.rmse_after == res.rmse_before == pytest.approx(_rmse(phi, w0, targets))
@@ -111,10 +112,11 @@ def test_large_lambda_keeps_theta():
 def test_moderate_lambda_pulls_toward_theta():
     rng = np.random.default_rng(3)
     phi = rng.normal(size=(40, 2))
-    targets = phi @ np.array([[3.0], [-2.0]])
+    # Not exactly representable: with an exact fit available a moderate λ can leave it optimal (a kink).
+    targets = phi @ np.array([[3.0], [-2.0]]) + rng.normal(size=(40, 1))
     w0 = np.zeros((2, 1))
-    free = project(phi, targets, w0, alpha=0.01, lam=0.0, steps=2000)
-    pulled = project(phi, targets, w0, alpha=0.01, lam=0.5, steps=2000)
+    free = project(phi, targets, w0, lam=0.0)
+    pulled = project(phi, targets, w0, lam=0.5)
     assert pulled.step_norm < free.step_norm
     assert pulled.loss_after == pytest.approx(pulled.rmse_after + 0.5 * pulled.step_norm, rel=1e-9)
     assert pulled.loss_after <= pulled.rmse_before  # never worse than staying put
@@ -123,20 +125,20 @@ def test_moderate_lambda_pulls_toward_theta():
 def test_project_is_deterministic():
     rng = np.random.default_rng(4)
     phi, targets, w0 = rng.normal(size=(30, 3)), rng.normal(size=(30, 1)), rng.normal(size=(3, 1))
-    a = project(phi, targets, w0, 0.01, 0.01, 300)
-    b = project(phi.copy(), targets.copy(), w0.copy(), 0.01, 0.01, 300)
+    a = project(phi, targets, w0, 0.01, -0.5, 0.5)
+    b = project(phi.copy(), targets.copy(), w0.copy(), 0.01, -0.5, 0.5)
     np.testing.assert_array_equal(a.weights, b.weights)
     for name in ("rmse_before", "rmse_after", "loss_after", "step_norm"):
         assert getattr(a, name) == getattr(b, name)
 
 
-def test_patience_stops_after_that_many_steps_without_a_lower_loss():
+def test_adam_baseline_patience_stops_after_that_many_steps_without_a_lower_loss():
     # One sample, φ = 1, target 0, W = 1, λ = 0: the gradient is sign(W′), so Adam's first steps are
     # exactly α (bias-corrected m/√v = 1): W′ = 0.7, 0.4, 0.1 at steps 1..3. Step 4 overshoots to
     # −0.2 and momentum carries it further; the next loss below 0.1 comes at step 11, 8 steps later.
     # Patience 7 stops at step 10 with W′ = 0.1; patience 8 reaches step 11 and goes on.
     one, zero = np.ones((1, 1)), np.zeros((1, 1))
-    run = lambda steps, patience=None: project(one, zero, one, 0.3, 0.0, steps, patience=patience)  # noqa: E731
+    run = lambda steps, patience=None: project_adam(one, zero, one, 0.3, 0.0, steps, patience=patience)  # noqa: E731
     assert run(3).weights[0, 0] == pytest.approx(0.1, abs=1e-7)
     assert run(10).weights[0, 0] == run(3).weights[0, 0] and run(11).loss_after < 0.06  # the stall, by hand
     stopped = run(200, patience=7)
@@ -165,12 +167,12 @@ def test_optimal_linear_policy_is_a_fixed_point_with_shifted_targets_and_shrinks
     nearest = 2.0 * centres[:, None]
     shifted = shifted_targets(nearest, actions, cells)
     np.testing.assert_allclose(shifted, actions, atol=1e-12)
-    kept = project(states, shifted, w0, alpha=0.01, lam=0.0, steps=3000)
-    assert kept.weights[0, 0] == pytest.approx(2.0, abs=1e-6)
+    kept = project(states, shifted, w0, lam=0.0)
+    assert kept.weights[0, 0] == pytest.approx(2.0, abs=1e-12)
     diluted = 2.0 * np.var(centres) / np.var(states[:, 0])
     assert diluted < 1.99
-    shrunk = project(states, nearest, w0, alpha=0.01, lam=0.0, steps=3000)
-    assert shrunk.weights[0, 0] == pytest.approx(diluted, abs=1e-4)
+    shrunk = project(states, nearest, w0, lam=0.0)
+    assert shrunk.weights[0, 0] == pytest.approx(diluted, abs=1e-12)
 
 
 def test_shifted_targets_by_hand_with_clipping_and_two_action_dimensions():
@@ -290,10 +292,75 @@ def test_projection_measures_the_clipped_action():
     """A saturated gain that meets its bound target must stay; pre-clip regression would shrink it."""
     phi = np.linspace(0.5, 1.0, 50)[:, None]
     w0 = np.array([[16.0]])  # outputs 8..16, clipped to 1
-    on_bound = project(phi, np.ones((50, 1)), w0, alpha=0.01, lam=0.0, steps=200, action_low=-1.0, action_high=1.0)
+    on_bound = project(phi, np.ones((50, 1)), w0, lam=0.0, action_low=-1.0, action_high=1.0)
     assert on_bound.step_norm == 0.0 and on_bound.rmse_before == 0.0
-    # Targets 0.5 inside the box: the straight-through gradient pulls the gain down until clip(φw) fits.
-    inside = project(phi, np.full((50, 1), 0.5), w0, alpha=0.5, lam=0.0, steps=400, action_low=-1.0,
-                     action_high=1.0)
-    assert inside.rmse_after < 0.2 * inside.rmse_before
-    assert inside.weights[0, 0] < 2.0
+    # Targets 0.5 inside the box: every output saturated misses by 0.5 and no small change helps; the fit
+    # with nothing clipped is least squares, w = 0.5 Σφ / Σφ², all its outputs inside the box.
+    inside = project(phi, np.full((50, 1), 0.5), w0, lam=0.0, action_low=-1.0, action_high=1.0)
+    assert inside.rmse_before == pytest.approx(0.5, abs=1e-15)
+    assert inside.weights[0, 0] == pytest.approx(0.5 * phi.sum() / (phi ** 2).sum(), rel=1e-13)
+
+
+def test_projection_by_hand_with_an_interior_ridge_point():
+    """Sample 0: φ = 1, target 3; sample 1: φ = 0, target 4 (an error no weight moves). From W = 0 the loss is
+    √(((3 − δ)² + 16)/2) + λ|δ|; with u = 3 − δ its derivative vanishes where u/√(2(u² + 16)) = λ, i.e.
+    u = √(32 λ² / (1 − 2λ²)): for λ = 0.2, δ = 3 − √(1.28 / 0.92)."""
+    phi, targets, w0 = np.array([[1.0], [0.0]]), np.array([[3.0], [4.0]]), np.zeros((1, 1))
+    res = project(phi, targets, w0, lam=0.2)
+    assert res.weights[0, 0] == pytest.approx(3.0 - np.sqrt(1.28 / 0.92), rel=1e-14)
+    # λ above the slope at δ = 0, 3/√50: W stays; exactly representable targets and λ below 1/√2: the exact fit
+    assert project(phi, targets, w0, lam=0.43).step_norm == 0.0
+    exact = project(np.eye(2), np.array([[3.0], [4.0]]), np.zeros((2, 1)), lam=0.7)
+    np.testing.assert_allclose(exact.weights[:, 0], [3.0, 4.0], rtol=1e-14)
+    assert project(np.eye(2), np.array([[3.0], [4.0]]), np.zeros((2, 1)), lam=0.71).step_norm == 0.0
+
+
+def test_projection_escapes_a_saturated_start_through_its_clipped_neighbour():
+    """The clipped loss is not convex: from W = 16 (every output clipped, the target 0.5 inside the box) no
+    small change lowers the loss; a local search from W alone would stay there. Here two outputs clipped at
+    the top meet their target 1 and the others do best at 0.5: the answer is the least-squares fit of the
+    unclipped rows with the two at the bound, w = 0.5 Σφ / Σφ² over the others (their outputs in the box,
+    the two rows' outputs above 1)."""
+    phi = np.concatenate([np.linspace(0.1, 0.2, 20), [10.0, 12.0]])[:, None]
+    targets = np.concatenate([np.full(20, 0.5), [1.0, 1.0]])[:, None]
+    res = project(phi, targets, np.array([[16.0]]), lam=0.0, action_low=-1.0, action_high=1.0)
+    w = 0.5 * phi[:20].sum() / (phi[:20] ** 2).sum()
+    assert w * 0.2 < 1.0 < w * 10.0
+    assert res.weights[0, 0] == pytest.approx(w, rel=1e-13)
+    assert res.rmse_after == pytest.approx(np.sqrt(np.sum((w * phi[:20] - 0.5) ** 2) / 22), rel=1e-12)
+
+
+def _problem(seed, n, m, d, clip_share):
+    rng = np.random.default_rng(seed)
+    phi = rng.normal(size=(n, m))
+    w0 = rng.normal(size=(m, d)) * (1 + 4 * clip_share)  # larger gains: more outputs saturate
+    targets = np.clip(phi @ rng.normal(size=(m, d)) + 0.3 * rng.normal(size=(n, d)), -1.0, 1.0)
+    return phi, targets, w0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.integers(1, 4), st.integers(1, 2),
+       st.floats(0.0, 1.0), st.sampled_from([0.0, 1e-4, 1e-2, 0.1]))
+def test_projection_is_no_worse_than_adam_and_never_worse_than_staying(seed, n, m, d, clip_share, lam):
+    phi, targets, w0 = _problem(seed, n, m, d, clip_share)
+    res = project(phi, targets, w0, lam, -1.0, 1.0)
+    adam = project_adam(phi, targets, w0, 0.01, lam, 1000, -1.0, 1.0, 100)
+    loss, rmse = clipped_loss(phi, targets, w0, res.weights - w0, lam, -1.0, 1.0)
+    assert res.loss_after == pytest.approx(loss, rel=1e-13) and res.rmse_after == pytest.approx(rmse, rel=1e-13, abs=1e-15)
+    assert res.loss_after <= clipped_loss(phi, targets, w0, np.zeros_like(w0), lam, -1.0, 1.0)[0]
+    assert res.loss_after <= adam.loss_after + 1e-12
+
+
+def test_projection_is_no_worse_than_adam_on_recorded_batches():
+    """The batches of θ₀ and after a few updates of Minigolf, the Double Integrator (linear model: the batch
+    matters here, not the model) and the robot, with their own targets, λ and action box."""
+    from dpo_ros.bench.projection_baseline import compare
+
+    from dpo_ros.bench.update_timing import recorded_batches
+    for task, overrides in (("minigolf", ["batch.episodes=200"]),
+                            ("double-integrator", ["dpo.model=linear", "batch.episodes=100"]),
+                            ("robot-adaptation", ["batch.episodes=4"])):
+        config, setup, batches = recorded_batches(task, 3, overrides=tuple(overrides))
+        for batch, theta in batches.values():
+            r = compare(config, setup, batch, theta, repeats=1)
+            assert r["loss"]["exact"] <= r["loss"]["adam"] + 1e-12, (task, r)

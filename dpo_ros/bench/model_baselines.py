@@ -13,7 +13,7 @@ from ..core.transition_models import fictitious_next
 from ..experiments.setups import make_dpo
 
 
-def _median_seconds(fn, repeats: int) -> tuple[float, float, object]:
+def median_seconds(fn, repeats: int) -> tuple[float, float, object]:
     """(median wall seconds, median CPU seconds of this process, the last result)."""
     wall, cpu, result = [], [], None
     for _ in range(repeats):
@@ -30,7 +30,7 @@ def compare(config: dict, setup, batch, repeats: int) -> dict | None:
     dpo.grid.fit(batch.states)
     model, task = dpo.config.model, setup.task_model
     if model.name == "delta" and sorted_counts.applies(batch, task):
-        runs = {name: _median_seconds(lambda e=e: successor_counts(batch, dpo.grid, task, delta_next,
+        runs = {name: median_seconds(lambda e=e: successor_counts(batch, dpo.grid, task, delta_next,
                                                                    enumerate_pairs=e), repeats)
                 for name, e in (("sorted", False), ("pairs", True))}
         now, before = runs["sorted"][2], runs["pairs"][2]
@@ -43,7 +43,7 @@ def compare(config: dict, setup, batch, repeats: int) -> dict | None:
     if model.name == "mle":
         index, rows, outcomes, counts, _, _ = successor_counts(batch, dpo.grid, task, fictitious_next(model, batch),
                                                                by_grid_cell=True)
-        runs = {s: _median_seconds(lambda s=s: solve_mle(index.sample_cell, batch.actions, rows, outcomes, counts,
+        runs = {s: median_seconds(lambda s=s: solve_mle(index.sample_cell, batch.actions, rows, outcomes, counts,
                                                          dpo.grid.bins, model.lipschitz_per_dim, solver=s), repeats)
                 for s in ("clarabel", "cvxpy")}
         now, before = runs["clarabel"][2], runs["cvxpy"][2]

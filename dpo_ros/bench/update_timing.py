@@ -1,5 +1,5 @@
 """Median DPO.update time per phase on recorded batches, against a same-size numpy yardstick and, for the
-model phase, the previous implementation (model_baselines.py)."""
+model phase and the projection, the previous implementations (model_baselines.py, projection_baseline.py)."""
 from __future__ import annotations
 
 import os
@@ -12,7 +12,7 @@ from ..experiments.agents import DPOAgent
 from ..experiments.config import resolve_config
 from ..experiments.runner import seed_streams
 from ..experiments.setups import make_dpo, task_setup
-from . import model_baselines
+from . import model_baselines, projection_baseline
 
 
 def recorded_batches(task: str, warmup_updates: int, seed: int = 0, overrides: tuple = ()):
@@ -82,6 +82,14 @@ def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple 
                   f"({now_cpu * 1000:.2f} CPU) vs the previous {baseline['before']} {before_wall * 1000:.2f} ms "
                   f"({before_cpu * 1000:.2f} CPU), ×{before_cpu / now_cpu:.2f} CPU, same run | {baseline['agreement']}",
                   flush=True)
+        proj = projection_baseline.compare(config, setup, batch, theta, repeats)
+        r["projection_baseline"] = proj
+        (now_wall, now_cpu), (adam_wall, adam_cpu) = proj["seconds"]["exact"], proj["seconds"]["adam"]
+        print(f"{task} {name}, projection: exact {now_wall * 1000:.2f} ms wall ({now_cpu * 1000:.2f} CPU, "
+              f"{proj['pieces']} pieces) vs the previous Adam {adam_wall * 1000:.2f} ms ({adam_cpu * 1000:.2f} CPU), "
+              f"×{adam_cpu / now_cpu:.2f} CPU, same run | loss exact {proj['loss']['exact']:.9f}, "
+              f"Adam {proj['loss']['adam']:.9f} (exact − Adam {proj['loss']['exact'] - proj['loss']['adam']:.1e})",
+              flush=True)
         if against is not None:
             other = time_update(resolve_config(task, against, list(overrides)), setup, batch, theta, repeats)
             r[against] = other

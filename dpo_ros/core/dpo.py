@@ -20,14 +20,14 @@ PROJECTION_TARGETS = ("nearest", "shifted")
 @dataclass(frozen=True)
 class DPOConfig:
     gamma: float
-    alpha: float  # projection learning rate
+    alpha: float  # learning rate of the Adam projection, the bench's baseline (bench/adam_projection.py)
     lam: float  # pull toward the previous θ in the projection
     model: TransitionModelConfig = field(default_factory=TransitionModelConfig)
     horizon: Optional[int] = None  # finite planning horizon (required for gamma = 1)
     epsilon: float = 1e-7  # value-iteration stop (eq. 4.13)
     tie_tolerance: float = 1e-6  # Q within this of the best counts as optimal
-    projection_steps: int = 1000
-    projection_patience: int = 100  # stop once this many Adam steps in a row found no lower loss
+    projection_steps: int = 1000  # the Adam baseline's steps at most
+    projection_patience: int = 100  # ... stopping once this many in a row found no lower loss
     projection_targets: str = "nearest"  # "nearest" (thesis) or "shifted" (projection.py)
     predict: bool = False  # evaluate θ and θ' in the δ-MDP (the calibration record; Σ k² pairs per batch)
     max_sweeps: int = 100_000
@@ -99,14 +99,10 @@ class DPO:
         t_model = lap()
         result = plan(mdp, cfg.gamma, cfg.epsilon, cfg.tie_tolerance, cfg.horizon, cfg.max_sweeps)
         t_plan = lap()
-        targets = nearest_optimal_targets(batch.actions, mdp.sample_cell, result.optimal)
-        if cfg.projection_targets == "shifted":
-            targets = shifted_targets(targets, batch.actions, mdp.sample_cell, self.policy.action_low,
-                                      self.policy.action_high)
+        targets = self.targets(batch, mdp.sample_cell, result.optimal)
         t_targets = lap()
-        fit = project(self.policy.features(batch.states), targets, self.policy.weights(self.theta), cfg.alpha,
-                      cfg.lam, cfg.projection_steps, self.policy.action_low, self.policy.action_high,
-                      cfg.projection_patience)
+        fit = project(self.policy.features(batch.states), targets, self.policy.weights(self.theta), cfg.lam,
+                      self.policy.action_low, self.policy.action_high)
         self.theta = self.policy.check_theta(self.policy.theta_from_weights(fit.weights))
         t_project = lap()
         predicted = self._predict(mdp, batch) if cfg.predict else (None, None)
@@ -124,6 +120,14 @@ class DPO:
                      "total": clock[-1] - clock[0]},
             model=mdp.diagnostics)
         return self.theta.copy(), report
+
+    def targets(self, batch: Batch, sample_cell: np.ndarray, optimal: np.ndarray) -> np.ndarray:
+        """The projection's target action per sample, for the optimal actions of a plan."""
+        targets = nearest_optimal_targets(batch.actions, sample_cell, optimal)
+        if self.config.projection_targets == "shifted":
+            targets = shifted_targets(targets, batch.actions, sample_cell, self.policy.action_low,
+                                      self.policy.action_high)
+        return targets
 
     def _predict(self, mdp, batch: Batch) -> tuple[float, float]:
         """Values in the δ-MDP of the batch's own behaviour and of the updated θ.

@@ -23,9 +23,13 @@ Regression: θ' minimises  RMSE(clip(φ(s)ᵀW(θ')) − target) + λ‖θ' − 
 (Frobenius norm on θ, RMSE over samples of the Euclidean action error) on the
 clipped action the robot would execute: a saturated controller (a turn gain of
 16 on a ±1 actuator) must not be dragged to the linear range just because its
-targets are executed, hence in-box, actions. Adam with learning rate α runs a
-fixed number of steps from θ — the thesis's gradient-based projection — with a
-straight-through gradient at the clip, and the lowest-loss iterate is kept.
+targets are executed, hence in-box, actions. The loss is known in closed form
+up to the clip: on each piece (the set of outputs inside the box fixed) it is
+convex with an exact minimiser on the ridge path (ridge_path.py), so ``project``
+descends over pieces (``project`` below). It replaced Adam with learning rate
+α from θ (the thesis's gradient-based projection, bench/adam_projection.py),
+which it matches or beats on every recorded batch in less time
+(``python -m dpo_ros.bench update``).
 """
 from __future__ import annotations
 
@@ -34,6 +38,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .pairs import DEFAULT_CHUNK_PAIRS, rows_at, same_cell_pairs
+from .ridge_path import solve_piece
+
+# A descent that has not settled after this many pieces keeps its lowest point so far.
+MAX_PIECES = 50
+# Step halvings toward a piece's minimiser before that point counts as a (local) minimum: 2⁻⁴⁰ of a step.
+HALVINGS = 40
+# Neighbouring pieces tried at a local minimum: the outputs nearest their bounds, toggled one at a time.
+NEIGHBOURS = 4
 
 
 def nearest_in_cell(query: np.ndarray, actions: np.ndarray, sample_cell: np.ndarray, candidates: np.ndarray,
@@ -77,39 +89,94 @@ class ProjectionResult:
     rmse_after: float
     loss_after: float
     step_norm: float
+    pieces: int = 0  # pieces of the clipped loss solved (ridge_path.solve_piece calls)
 
 
-def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, alpha: float, lam: float,
-            steps: int, action_low=-np.inf, action_high=np.inf, patience: int | None = None) -> ProjectionResult:
-    """Adam on RMSE(clip(ΦW′) − Y) + λ‖W′ − W‖ from W′ = W; returns the lowest-loss iterate (deterministic).
+def clipped_loss(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, delta: np.ndarray, lam: float,
+                 action_low=-np.inf, action_high=np.inf) -> tuple[float, float]:
+    """(RMSE(clip(Φ(W + Δ)) − Y) + λ‖Δ‖, the RMSE): the projection's objective."""
+    residual = np.clip(features @ (weights + delta), action_low, action_high) - targets
+    rmse = float(np.sqrt(np.sum(residual * residual) / len(features)))
+    return rmse + lam * float(np.sqrt(np.sum(delta * delta))), rmse
 
-    Stops after ``steps`` steps, or earlier once ``patience`` steps in a row
-    found no lower loss: Adam then only oscillates at the scale of α.
+
+def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, lam: float, action_low=-np.inf,
+            action_high=np.inf, max_pieces: int = MAX_PIECES) -> ProjectionResult:
+    """W′ minimising RMSE(clip(ΦW′) − Y) + λ‖W′ − W‖, by descent over the pieces of the clipped loss.
+
+    On a piece (the set of outputs inside the box fixed) the loss is convex and its minimiser exact
+    (``ridge_path.solve_piece``). From a start, each step solves the current piece and moves toward its
+    minimiser, halving the step until the true loss is lower (the piece's model equals the loss near the
+    current point, so a lower loss exists unless that point is the piece's minimiser); it stops when no
+    step lowers the loss. Two starts: W itself, and the minimiser with nothing clipped (the regression's
+    closed form when no action is clipped; where outputs saturate, the point a straight-through
+    gradient heads for). The lower end point is returned. Deterministic.
     """
-    n = len(features)
-    beta1, beta2, eps = 0.9, 0.999, 1e-8
-    delta = np.zeros_like(weights)
-    first_moment, second_moment = np.zeros_like(delta), np.zeros_like(delta)
-    best, rmse0, best_step = None, None, 0
-    for t in range(steps + 1):
-        residual = np.clip(features @ (weights + delta), action_low, action_high) - targets
-        rmse = float(np.sqrt(np.sum(residual * residual) / n))
-        norm = float(np.sqrt(np.sum(delta * delta)))
-        loss = rmse + lam * norm
-        rmse0 = rmse if rmse0 is None else rmse0
-        if best is None or loss < best[0]:
-            best, best_step = (loss, rmse, delta), t
-        if t == steps or (patience is not None and t - best_step >= patience):
+    def loss(delta):
+        return clipped_loss(features, targets, weights, delta, lam, action_low, action_high)
+
+    residual = targets - features @ weights
+    starts = [np.zeros_like(weights), solve_piece(features, residual, np.ones(residual.shape, bool), 0.0, lam)]
+    starts = sorted(((loss(s), k, s) for k, s in enumerate(starts)), key=lambda item: item[:2])
+    best, pieces = None, 1
+    for value, _, start in starts:
+        if best is not None and value[0] >= best[1][0]:
+            break  # a start no lower than the other's end point: its descent is not tried
+        delta, value, used = _descend(features, targets, weights, residual, start, value, lam, action_low,
+                                      action_high, max_pieces, loss)
+        pieces += used
+        if best is None or value[0] < best[1][0]:
+            best = (delta, value)
+    delta, (loss_after, rmse_after) = best
+    return ProjectionResult(weights=weights + delta, rmse_before=loss(np.zeros_like(weights))[1],
+                            rmse_after=rmse_after, loss_after=loss_after,
+                            step_norm=float(np.sqrt(np.sum(delta * delta))), pieces=pieces)
+
+
+def _descend(features, targets, weights, residual, delta, value, lam, action_low, action_high, max_pieces, loss):
+    """(Δ, its (loss, RMSE), pieces solved) of the descent from ``delta`` of loss ``value``."""
+    def piece(delta):
+        raw = features @ (weights + delta)
+        free = (raw > action_low) & (raw < action_high)
+        return raw, free, _clipped_error(raw, free, targets, action_low, action_high)
+
+    raw, free, constant = piece(delta)
+    used = 0
+    while used < max_pieces:
+        used += 1
+        step = solve_piece(features, residual, free, constant, lam) - delta
+        for halving in range(HALVINGS):
+            trial = loss(delta + step)
+            if trial[0] < value[0]:
+                break
+            step = step / 2
+        else:
+            halving = None  # no lower point toward the piece's minimiser: a local minimum
+        if halving is not None:
+            delta, value = delta + step, trial
+            previous, (raw, free, constant) = free, piece(delta)
+            if halving > 0 or not np.array_equal(free, previous):
+                continue
+        # A local minimum (the minimiser of its own piece, or no descent toward it). The clip makes the
+        # loss non-convex: a neighbouring piece, one output nearer its bound toggled, can hold a lower one.
+        better = None
+        for entry in np.argsort(np.minimum(np.abs(raw - action_low), np.abs(raw - action_high)),
+                                axis=None)[:NEIGHBOURS]:
+            toggled = free.copy()
+            toggled.flat[entry] = ~toggled.flat[entry]
+            candidate = solve_piece(features, residual, toggled,
+                                    _clipped_error(raw, toggled, targets, action_low, action_high), lam)
+            used += 1
+            trial = loss(candidate)
+            if trial[0] < value[0] and (better is None or trial[0] < better[1][0]):
+                better = (candidate, trial)
+        if better is None:
             break
-        # Straight-through gradient of the clip: a saturated output that misses its target
-        # is pulled back as if unclipped; one that meets it has zero residual.
-        grad = features.T @ residual / (n * max(rmse, 1e-12))
-        if norm > 0:
-            grad = grad + (lam / norm) * delta
-        first_moment = beta1 * first_moment + (1 - beta1) * grad
-        second_moment = beta2 * second_moment + (1 - beta2) * grad * grad
-        delta = delta - (alpha / (1 - beta1 ** (t + 1))) * first_moment / (
-            np.sqrt(second_moment / (1 - beta2 ** (t + 1))) + eps)
-    loss, rmse, delta = best
-    return ProjectionResult(weights=weights + delta, rmse_before=rmse0, rmse_after=rmse, loss_after=loss,
-                            step_norm=float(np.sqrt(np.sum(delta * delta))))
+        delta, value = better
+        raw, free, constant = piece(delta)
+    return delta, value, used
+
+
+def _clipped_error(raw, free, targets, action_low, action_high) -> float:
+    """Squared error of the outputs outside ``free``, at their clipped values."""
+    return float(np.sum(np.where(free, 0.0, np.clip(raw, action_low, action_high) - targets) ** 2))
