@@ -158,7 +158,7 @@ def test_direct_cone_form_gives_the_rows_cvxpy_gives(monkeypatch, attempt):
 def test_an_almost_solved_answer_within_the_bounds_is_kept_and_counted(monkeypatch):
     solved, exact = tiny([1.0])
     solve = mle.solve_cone
-    monkeypatch.setattr(mle, "solve_cone", lambda *args: (solve(*args)[0], mle.INACCURATE))
+    monkeypatch.setattr(mle, "solve_cone", lambda *args: (lambda x, _, seconds: (x, mle.INACCURATE, seconds))(*solve(*args)))
     prob, report = tiny([1.0])
     np.testing.assert_array_equal(prob, solved)
     assert report.inaccurate_cells == 1 and report.failed_cells == 0 and report.problems == exact.problems == 1
@@ -185,7 +185,7 @@ def test_no_library_warning_reaches_the_caller(monkeypatch):
 
 
 def test_solver_failure_falls_back_to_the_empirical_estimate_and_is_counted(monkeypatch):
-    monkeypatch.setattr(mle, "solve_cone", lambda problem, options, ridge: (None, "NumericalError"))
+    monkeypatch.setattr(mle, "solve_cone", lambda problem, options, ridge: (None, "NumericalError", {}))
     prob, report = tiny([1.0])
     assert prob == pytest.approx(COUNTS / 10.0, abs=1e-15)
     assert report.failed_cells == 1 and report.problems == len(mle.ATTEMPTS)  # every retry, then the fallback

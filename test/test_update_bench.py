@@ -43,3 +43,7 @@ def test_update_bench_compares_the_model_phase_with_its_previous_implementation(
     baseline = mle["iteration 0"]["model_baseline"]
     assert (baseline["now"], baseline["before"]) == ("clarabel", "cvxpy")
     assert set(baseline["seconds"]) == {"clarabel", "cvxpy"} and baseline["max_row_difference"] <= 1e-6
+    assert set(baseline["phases_cpu"]) == {f"solve.{k}_cpu" for k in ("assembly", "clarabel_setup", "clarabel_iterations")}
+    assert baseline["iterations"] > 0
+    for r in mle.values():  # the projection against Adam, on the same targets
+        assert r["projection_baseline"]["loss"]["exact"] <= r["projection_baseline"]["loss"]["adam"] + 1e-12

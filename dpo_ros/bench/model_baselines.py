@@ -44,7 +44,7 @@ def compare(config: dict, setup, batch, repeats: int) -> dict | None:
         index, rows, outcomes, counts, _, _ = successor_counts(batch, dpo.grid, task, fictitious_next(model, batch),
                                                                by_grid_cell=True)
         runs = {s: median_seconds(lambda s=s: solve_mle(index.sample_cell, batch.actions, rows, outcomes, counts,
-                                                         dpo.grid.bins, model.lipschitz_per_dim, solver=s), repeats)
+                                                        dpo.grid.bins, model.lipschitz_per_dim, solver=s), repeats)
                 for s in ("clarabel", "cvxpy")}
         now, before = runs["clarabel"][2], runs["cvxpy"][2]
         dense = []
@@ -56,5 +56,7 @@ def compare(config: dict, setup, batch, repeats: int) -> dict | None:
         difference = float(np.abs(dense[0] - dense[1]).max())
         return {"what": "MLE solve", "now": "clarabel", "before": "cvxpy",
                 "seconds": {k: v[:2] for k, v in runs.items()}, "max_row_difference": difference,
+                "phases_cpu": {k: v for k, v in now.report.seconds.items() if k.startswith("solve.")},
+                "iterations": now.report.iterations,
                 "agreement": f"max |Δ row entry| {difference:.1e}; direct {counts_now}, cvxpy {counts_before}"}
     return None

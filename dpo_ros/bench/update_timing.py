@@ -82,6 +82,11 @@ def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple 
                   f"({now_cpu * 1000:.2f} CPU) vs the previous {baseline['before']} {before_wall * 1000:.2f} ms "
                   f"({before_cpu * 1000:.2f} CPU), ×{before_cpu / now_cpu:.2f} CPU, same run | {baseline['agreement']}",
                   flush=True)
+            if "phases_cpu" in baseline:
+                phases = "  ".join(f"{k.removeprefix('solve.').removesuffix('_cpu')} {v * 1000:.0f}"
+                                   for k, v in baseline["phases_cpu"].items())
+                print(f"{task} {name}, MLE solve, CPU ms of its phases summed over problems: {phases} "
+                      f"({baseline['iterations']} Clarabel iterations)", flush=True)
         proj = projection_baseline.compare(config, setup, batch, theta, repeats)
         r["projection_baseline"] = proj
         (now_wall, now_cpu), (adam_wall, adam_cpu) = proj["seconds"]["exact"], proj["seconds"]["adam"]

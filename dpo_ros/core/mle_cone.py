@@ -12,6 +12,7 @@ cvxpy compiled for Clarabel, without cvxpy's canonicalisation per problem
 """
 from __future__ import annotations
 
+import time
 from typing import Optional
 
 import clarabel
@@ -48,17 +49,25 @@ def cone_form(n_x: int, n_y: int, freq: np.ndarray, blocks: list, ridge: float):
     return p, q, a, b, cones + [clarabel.ExponentialConeT()] * n_y
 
 
-def solve_cone(problem: tuple, options: dict, ridge: float) -> tuple[Optional[np.ndarray], str]:
-    """(x, status): x the variables' values (None if Clarabel failed), status "solved", "inaccurate"
-    (Clarabel's AlmostSolved) or Clarabel's own status word on failure."""
+def solve_cone(problem: tuple, options: dict, ridge: float) -> tuple[Optional[np.ndarray], str, dict]:
+    """(x, status, CPU seconds per phase): x the variables' values (None if Clarabel failed), status
+    "solved", "inaccurate" (Clarabel's AlmostSolved) or Clarabel's own status word on failure; the phases
+    are the cone form's assembly here, Clarabel's set-up (equilibration, KKT structure and ordering) and
+    its iterations."""
     var, n_y, freq, blocks, _ = problem
+    start = time.process_time()
     p, q, a, b, cones = cone_form(len(var), n_y, freq, blocks, ridge)
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     for key, value in options.items():
         setattr(settings, key, value)
-    solution = clarabel.DefaultSolver(p, q, a, b, cones, settings).solve()
+    assembled = time.process_time()
+    solver = clarabel.DefaultSolver(p, q, a, b, cones, settings)
+    set_up = time.process_time()
+    solution = solver.solve()
+    seconds = {"assembly": assembled - start, "clarabel_setup": set_up - assembled,
+               "clarabel_iterations": time.process_time() - set_up, "iterations": solution.iterations}
     status = _STATUS.get(str(solution.status), str(solution.status))
     if status not in (SOLVED, INACCURATE):
-        return None, status
-    return np.asarray(solution.x)[:len(var)], status
+        return None, status, seconds
+    return np.asarray(solution.x)[:len(var)], status, seconds

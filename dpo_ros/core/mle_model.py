@@ -98,6 +98,8 @@ EMPIRICAL_SLACK = 1e-12  # rounding of equal marginals summed in different order
 RESIDUAL_FUZZ = 1e-9  # interior-point residue below the solver's accuracy: treated as zero
 DEFAULT_GROUP_VARIABLES = 5_000  # variables per problem (docs/stochastic.md: group sizes measured)
 SOLVERS = ("clarabel", "cvxpy")
+# Phases of a problem's solve: its cone form (cvxpy: the canonicalisation), Clarabel's set-up, its iterations.
+SOLVE_PHASES = ("assembly", "clarabel_setup", "clarabel_iterations", "iterations")
 
 
 @dataclass(frozen=True)
@@ -109,7 +111,8 @@ class MLEReport:
     problems: int  # solver problems, retries included
     variables: int
     max_violation: float  # over the accepted solutions
-    seconds: dict
+    iterations: int  # the solver's iterations over all problems
+    seconds: dict  # wall: setup (the program), solve, recover; CPU: the solve's phases (SOLVE_PHASES)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -301,17 +304,20 @@ def _group_problem(program: _Program, matrices, cells: np.ndarray, attempt: int,
     return var, n_y, freq, blocks, attempt, solver
 
 
-def _solve_problem(problem: tuple) -> tuple[Optional[np.ndarray], str]:
-    """(the variables' values or None if the solver failed, status: SOLVED, INACCURATE or the failure)."""
+def _solve_problem(problem: tuple) -> tuple[Optional[np.ndarray], str, dict]:
+    """(the variables' values or None if the solver failed, status: SOLVED, INACCURATE or the failure,
+    CPU seconds per phase and the solver's iterations)."""
     *data, attempt, solver = problem
     options, ridge = ATTEMPTS[attempt]
     return (solve_cone if solver == "clarabel" else _solve_cvxpy)((*data, attempt), options, ridge)
 
 
-def _solve_cvxpy(problem: tuple, options: dict, ridge: float) -> tuple[Optional[np.ndarray], str]:
+def _solve_cvxpy(problem: tuple, options: dict, ridge: float) -> tuple[Optional[np.ndarray], str, dict]:
     """The same problem compiled by cvxpy: the previous implementation, kept as the reference the direct
-    cone form is tested and benchmarked against."""
+    cone form is tested and benchmarked against. Its assembly phase is cvxpy's canonicalisation (wall
+    seconds, as cvxpy reports it); Clarabel's set-up and iterations are one phase there."""
     var, n_y, freq, blocks, _ = problem
+    start = time.process_time()
     x = cp.Variable(len(var))
     constraints = [mat @ x == rhs if equality else mat @ x <= rhs for mat, rhs, equality in blocks]
     objective = -freq @ cp.log(x[:n_y])
@@ -325,10 +331,13 @@ def _solve_cvxpy(problem: tuple, options: dict, ridge: float) -> tuple[Optional[
         try:
             problem.solve(solver=cp.CLARABEL, **options)
         except cp.error.SolverError:
-            return None, "solver error"
+            return None, "solver error", {}
+    total = time.process_time() - start
+    seconds = {"assembly": problem.compilation_time, "clarabel_iterations": total - problem.compilation_time,
+               "iterations": problem.solver_stats.num_iters}
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
-        return None, str(problem.status)
-    return x.value, SOLVED if problem.status == cp.OPTIMAL else INACCURATE
+        return None, str(problem.status), seconds
+    return x.value, SOLVED if problem.status == cp.OPTIMAL else INACCURATE, seconds
 
 
 @lru_cache(maxsize=None)
@@ -338,7 +347,7 @@ def _solver_pool(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
 
 
-def _solve_problems(problems: list[tuple], workers: int) -> list[tuple[Optional[np.ndarray], str]]:
+def _solve_problems(problems: list[tuple], workers: int) -> list[tuple[Optional[np.ndarray], str, dict]]:
     """Every problem solved, in order; with workers > 1 in parallel, largest first (the few biggest
     cells dominate the solve). Each problem is solved the same way in any process: same results."""
     if workers <= 1 or len(problems) <= 1:
@@ -435,6 +444,7 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
     inaccurate_answer = np.zeros(cells.n_cells, bool)  # its accepted x came from an "almost solved" problem
     attempts = np.zeros(cells.n_cells, np.int64)  # problems of its own a cell has had
     problems = 0
+    phases = dict.fromkeys(SOLVE_PHASES, 0.0)  # CPU seconds summed over problems, wherever solved
     sizes = np.bincount(matrices[-1], minlength=cells.n_cells)[needs_solver]
     pending = _groups(needs_solver, sizes, group_variables)
     while pending:
@@ -444,8 +454,10 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
             round_problems.append(_group_problem(program, matrices, group, max(attempts[group[0]] - 1, 0),
                                                  solver))
         problems += len(round_problems)
-        for group, problem, (values, status) in zip(pending, round_problems,
-                                                    _solve_problems(round_problems, workers)):
+        for group, problem, (values, status, seconds) in zip(pending, round_problems,
+                                                             _solve_problems(round_problems, workers)):
+            for key, value in seconds.items():
+                phases[key] += value
             if values is None:
                 retry += [np.array([c]) for c in group if attempts[c] < len(ATTEMPTS)]
                 continue
@@ -473,7 +485,9 @@ def solve_mle(sample_cell: np.ndarray, actions: np.ndarray, rows: np.ndarray, ou
                        inaccurate_cells=int((solved & inaccurate_answer).sum()),
                        problems=problems, variables=program.n_vars,
                        max_violation=float(violation[solved].max(initial=0.0)),
+                       iterations=int(phases.pop("iterations")),
                        seconds={"setup": setup - start, "solve": solve_end - setup,
+                                **{f"solve.{k}_cpu": v for k, v in phases.items()},
                                 "recover": time.perf_counter() - solve_end})
     return MLESolution(rows=out_rows, outcomes=out_outcomes, prob=prob, report=report)
 
