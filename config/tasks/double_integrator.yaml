@@ -20,7 +20,7 @@ grid:
   high: [1.0, 1.0]
   sink: false
 dpo:
-  alpha: 0.025
+  alpha: 0.025            # step size of the Adam projection (the bench's baseline; the projection is exact)
   lam: 1.0e-4
   model: mle
   # Fictitious next states by eq. 4.17 with the task's A = [[1, τ], [0, 1]]; "estimate" fits A to each batch.
@@ -31,7 +31,7 @@ dpo:
   lipschitz: 0.0
   epsilon: 1.0e-7
   tie_tolerance: 1.0e-6
-  projection_steps: 1000      # Adam steps of the projection at most
+  projection_steps: 1000      # the Adam projection (the bench's baseline): steps at most
   projection_patience: 100    # ... stopping once this many in a row found no lower loss
   projection_targets: shifted  # the cell's optimum plus each sample's deviation from its cell's mean action (docs/stochastic.md)
 pgpe:

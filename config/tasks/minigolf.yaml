@@ -26,13 +26,13 @@ grid:
   high: [20.0]
   sink: true
 dpo:
-  alpha: 0.001
+  alpha: 0.001            # step size of the Adam projection (the bench's baseline; the projection is exact)
   lam: 0.0005
   model: delta
   lipschitz: 0.0
   epsilon: 1.0e-7
   tie_tolerance: 1.0e-6
-  projection_steps: 1000      # Adam steps of the projection at most
+  projection_steps: 1000      # the Adam projection (the bench's baseline): steps at most
   projection_patience: 100    # ... stopping once this many in a row found no lower loss
   projection_targets: shifted  # the cell's optimum plus each sample's deviation from its cell's mean action (core/projection.py)
 reinforce:
