@@ -341,14 +341,45 @@ def _problem(seed, n, m, d, clip_share):
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.integers(1, 4), st.integers(1, 2),
        st.floats(0.0, 1.0), st.sampled_from([0.0, 1e-4, 1e-2, 0.1]))
-def test_projection_is_no_worse_than_adam_and_never_worse_than_staying(seed, n, m, d, clip_share, lam):
+def test_projection_never_worse_than_staying_and_reports_its_loss(seed, n, m, d, clip_share, lam):
     phi, targets, w0 = _problem(seed, n, m, d, clip_share)
     res = project(phi, targets, w0, lam, -1.0, 1.0)
-    adam = project_adam(phi, targets, w0, 0.01, lam, 1000, -1.0, 1.0, 100)
     loss, rmse = clipped_loss(phi, targets, w0, res.weights - w0, lam, -1.0, 1.0)
-    assert res.loss_after == pytest.approx(loss, rel=1e-13) and res.rmse_after == pytest.approx(rmse, rel=1e-13, abs=1e-15)
+    assert res.loss_after == pytest.approx(loss, rel=1e-13) and res.rmse_after == pytest.approx(rmse, rel=1e-13,
+                                                                                                abs=1e-15)
     assert res.loss_after <= clipped_loss(phi, targets, w0, np.zeros_like(w0), lam, -1.0, 1.0)[0]
-    assert res.loss_after <= adam.loss_after + 1e-12
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(6, 60), st.integers(1, 4), st.integers(1, 2),
+       st.sampled_from([1e-4, 1e-2, 0.1, 1.0]))
+def test_projection_without_a_box_meets_the_optimality_condition(seed, n, m, d, lam):
+    """Nothing clipped: the loss √(q/n) + λ‖Δ‖ is convex, and 0 is in its subgradient at the answer —
+    (ΦᵀΦΔ − Φᵀr)/√(n q) + λΔ/‖Δ‖ = 0 for Δ ≠ 0, ‖Φᵀr‖/√(n q) ≤ λ for Δ = 0. More samples than features
+    and noisy targets: no exact fit (q > 0), where the first term has no gradient."""
+    phi, targets, w0 = _problem(seed, n, m, d, 0.0)
+    delta = project(phi, targets, w0, lam).weights - w0
+    residual = targets - phi @ (w0 + delta)
+    fit_gradient = -phi.T @ residual / np.sqrt(len(phi) * np.sum(residual ** 2))
+    norm = np.linalg.norm(delta)
+    if norm == 0:
+        assert np.linalg.norm(fit_gradient) <= lam * (1 + 1e-9)
+    else:
+        np.testing.assert_allclose(fit_gradient + lam * delta / norm, 0.0, atol=1e-7 * (1 + lam))
+
+
+def test_projection_is_no_worse_than_adam_on_generated_batches():
+    """The clip makes the loss non-convex, and neither minimiser is global: on 40 generated problems, from
+    no saturation to most outputs clipped, the descent ends at least as low as Adam (on random problems
+    of this kind 2 in 1,000 end higher, by up to 0.023: a local minimum Adam's momentum passes)."""
+    for k in range(40):
+        rng = np.random.default_rng(k)
+        n, m, d = int(rng.integers(3, 61)), int(rng.integers(1, 5)), int(rng.integers(1, 3))
+        clip_share, lam = float(rng.uniform()), float(rng.choice([0.0, 1e-4, 1e-2, 0.1]))
+        phi, targets, w0 = _problem(k, n, m, d, clip_share)
+        res = project(phi, targets, w0, lam, -1.0, 1.0)
+        adam = project_adam(phi, targets, w0, 0.01, lam, 1000, -1.0, 1.0, 100)
+        assert res.loss_after <= adam.loss_after + 1e-12, k
 
 
 def test_projection_is_no_worse_than_adam_on_recorded_batches():

@@ -108,21 +108,19 @@ def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, lam:
     (``ridge_path.solve_piece``). From a start, each step solves the current piece and moves toward its
     minimiser, halving the step until the true loss is lower (the piece's model equals the loss near the
     current point, so a lower loss exists unless that point is the piece's minimiser); it stops when no
-    step lowers the loss. Two starts: W itself, and the minimiser with nothing clipped (the regression's
-    closed form when no action is clipped; where outputs saturate, the point a straight-through
-    gradient heads for). The lower end point is returned. Deterministic.
+    step lowers the loss; at such a local minimum it tries the neighbouring pieces (NEIGHBOURS). Two
+    starts, both descended: W itself, and the minimiser with nothing clipped (the regression's closed
+    form when no action is clipped; where outputs saturate, the point a straight-through gradient heads
+    for). The lower end point is returned; ties keep W's. Deterministic.
     """
     def loss(delta):
         return clipped_loss(features, targets, weights, delta, lam, action_low, action_high)
 
     residual = targets - features @ weights
-    starts = [np.zeros_like(weights), solve_piece(features, residual, np.ones(residual.shape, bool), 0.0, lam)]
-    starts = sorted(((loss(s), k, s) for k, s in enumerate(starts)), key=lambda item: item[:2])
     best, pieces = None, 1
-    for value, _, start in starts:
-        if best is not None and value[0] >= best[1][0]:
-            break  # a start no lower than the other's end point: its descent is not tried
-        delta, value, used = _descend(features, targets, weights, residual, start, value, lam, action_low,
+    unclipped = solve_piece(features, residual, np.ones(residual.shape, bool), 0.0, lam)
+    for start in (np.zeros_like(weights), unclipped):
+        delta, value, used = _descend(features, targets, weights, residual, start, loss(start), lam, action_low,
                                       action_high, max_pieces, loss)
         pieces += used
         if best is None or value[0] < best[1][0]:
@@ -160,8 +158,7 @@ def _descend(features, targets, weights, residual, delta, value, lam, action_low
         # A local minimum (the minimiser of its own piece, or no descent toward it). The clip makes the
         # loss non-convex: a neighbouring piece, one output nearer its bound toggled, can hold a lower one.
         better = None
-        for entry in np.argsort(np.minimum(np.abs(raw - action_low), np.abs(raw - action_high)),
-                                axis=None)[:NEIGHBOURS]:
+        for entry in _nearest_bound(raw, action_low, action_high):
             toggled = free.copy()
             toggled.flat[entry] = ~toggled.flat[entry]
             candidate = solve_piece(features, residual, toggled,
@@ -175,6 +172,15 @@ def _descend(features, targets, weights, residual, delta, value, lam, action_low
         delta, value = better
         raw, free, constant = piece(delta)
     return delta, value, used
+
+
+def _nearest_bound(raw, action_low, action_high) -> np.ndarray:
+    """Flat indices of the NEIGHBOURS outputs nearest a bound, nearest first (ties: lower index)."""
+    gap = np.minimum(np.abs(raw - action_low), np.abs(raw - action_high)).ravel()
+    if len(gap) > NEIGHBOURS:
+        few = np.argpartition(gap, NEIGHBOURS - 1)[:NEIGHBOURS]
+        return few[np.lexsort((few, gap[few]))]
+    return np.argsort(gap, kind="stable")
 
 
 def _clipped_error(raw, free, targets, action_low, action_high) -> float:

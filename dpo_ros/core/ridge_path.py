@@ -35,30 +35,34 @@ def solve_piece(features: np.ndarray, residual: np.ndarray, free: np.ndarray, co
     """The Δ (m, D) minimising f above: ``residual`` (n, D) = Y − ΦW, ``free`` (n, D) the outputs
     inside the box, ``constant`` the squared error of the others."""
     n, m = features.shape
-    masked = np.ascontiguousarray(features[None, :, :] * free.T[:, :, None]).transpose(0, 2, 1)  # (D, m, n)
     r = residual * free
-    s, v = np.linalg.eigh(masked @ features)
+    gram, moment = np.empty((free.shape[1], m, m)), np.empty((free.shape[1], m))
+    for d in range(free.shape[1]):  # D is 1 or 2 here: a loop is cheaper than a (D, n, m) mask
+        rows = features[free[:, d]]
+        gram[d], moment[d] = rows.T @ rows, rows.T @ r[free[:, d], d]
+    s, v = np.linalg.eigh(gram)
     keep = s > _RCOND * max(float(s.max(initial=0.0)), 0.0)
-    g = np.einsum("dkm,dm->dk", v.transpose(0, 2, 1), (masked @ r.T[:, :, None])[..., 0]) * keep
-    s = np.where(keep, s, 1.0)  # a dropped direction has g = 0: any positive s leaves it out
+    g = (np.einsum("dmk,dm->dk", v, moment) * keep).ravel()
+    s = np.where(keep, s, 1.0).ravel()  # a dropped direction has g = 0: any positive s leaves it out
 
     def delta(mu: float) -> np.ndarray:
-        return np.einsum("dmk,dk->md", v, g / (s + mu))
+        return np.einsum("dmk,dk->md", v, (g / (s + mu)).reshape(v.shape[0], m))
 
     least = delta(0.0)
     fit = r - (features @ least) * free
-    q_least = float(constant + np.sum(fit * fit))
+    q_least = float(constant + np.vdot(fit, fit))
     if lam == 0:
         return least  # least squares, least norm
-    q_zero = float(constant + np.sum(r * r))
+    q_zero = float(constant + np.vdot(r, r))
     # h(∞) = ‖Φᵀ M r‖ − λ√(n q(0)): not positive iff Δ = 0 is the minimiser (0 is in f's subgradient there).
-    if np.sqrt(np.sum(g * g)) <= lam * np.sqrt(n * q_zero):
-        return np.zeros((m, len(s)))
+    if np.sqrt(g @ g) <= lam * np.sqrt(n * q_zero):
+        return np.zeros((m, free.shape[1]))
+    inverse_s = 1.0 / s
 
     def h(mu: float) -> float:
         step = g / (s + mu)
-        return mu * float(np.sqrt(np.sum(step * step))) - lam * float(
-            np.sqrt(n * (q_least + np.sum(step * step * mu * mu / s))))
+        squares = step * step
+        return mu * np.sqrt(squares.sum()) - lam * np.sqrt(n * (q_least + mu * mu * (squares @ inverse_s)))
 
     return delta(_ridge_root(h, float(s.max())))
 
