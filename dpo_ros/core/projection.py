@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .pairs import DEFAULT_CHUNK_PAIRS, rows_at, same_cell_pairs
-from .ridge_path import solve_piece
+from .ridge_path import Piece, minimise, solve_piece
 
 # A descent that has not settled after this many pieces keeps its lowest point so far.
 MAX_PIECES = 50
@@ -157,12 +157,15 @@ def _descend(features, targets, weights, residual, delta, value, lam, action_low
                 continue
         # A local minimum (the minimiser of its own piece, or no descent toward it). The clip makes the
         # loss non-convex: a neighbouring piece, one output nearer its bound toggled, can hold a lower one.
-        better = None
+        better, current = None, Piece.of(features, residual, free)
+        squared_error = (np.clip(raw, action_low, action_high) - targets) ** 2
         for entry in _nearest_bound(raw, action_low, action_high):
-            toggled = free.copy()
-            toggled.flat[entry] = ~toggled.flat[entry]
-            candidate = solve_piece(features, residual, toggled,
-                                    _clipped_error(raw, toggled, targets, action_low, action_high), lam)
+            sample, output = np.unravel_index(entry, raw.shape)
+            now_free = not free[sample, output]
+            # A rank-one change of the piece; the output's clipped error leaves the constant when freed.
+            error = squared_error[sample, output]
+            candidate = minimise(current.toggled(features, residual, sample, output, now_free),
+                                 constant - error if now_free else constant + error, lam, len(features))
             used += 1
             trial = loss(candidate)
             if trial[0] < value[0] and (better is None or trial[0] < better[1][0]):

@@ -23,6 +23,8 @@ product and eigh ~0.1 ms).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.optimize import brentq
 
@@ -30,33 +32,68 @@ from scipy.optimize import brentq
 _RCOND = 1e3 * np.finfo(float).eps
 
 
+@dataclass(frozen=True)
+class Piece:
+    """A piece's sufficient statistics: per output d, Φᵀ M_d Φ, Φᵀ M_d r_d, and ‖M r‖² over all outputs."""
+
+    gram: np.ndarray  # (D, m, m)
+    moment: np.ndarray  # (D, m)
+    squares: float
+
+    @classmethod
+    def of(cls, features: np.ndarray, residual: np.ndarray, free: np.ndarray) -> "Piece":
+        """``residual`` (n, D) = Y − ΦW, ``free`` (n, D) the outputs inside the box."""
+        m, outputs = features.shape[1], free.shape[1]
+        gram, moment = np.empty((outputs, m, m)), np.empty((outputs, m))
+        for d in range(outputs):  # D is 1 or 2 here: a loop is cheaper than a (D, n, m) mask
+            rows, r = features[free[:, d]], residual[free[:, d], d]
+            gram[d], moment[d] = rows.T @ rows, rows.T @ r
+        r = residual[free]
+        return cls(gram, moment, float(r @ r))
+
+    def toggled(self, features: np.ndarray, residual: np.ndarray, sample: int, output: int, now_free: bool):
+        """The piece with output ``output`` of ``sample`` freed (or clipped): a rank-one change."""
+        sign = 1.0 if now_free else -1.0
+        phi, r = features[sample], residual[sample, output]
+        gram, moment = self.gram.copy(), self.moment.copy()
+        gram[output] += sign * np.outer(phi, phi)
+        moment[output] += sign * r * phi
+        return Piece(gram, moment, self.squares + sign * r * r)
+
+
 def solve_piece(features: np.ndarray, residual: np.ndarray, free: np.ndarray, constant: float,
                 lam: float) -> np.ndarray:
     """The Δ (m, D) minimising f above: ``residual`` (n, D) = Y − ΦW, ``free`` (n, D) the outputs
-    inside the box, ``constant`` the squared error of the others."""
-    n, m = features.shape
-    r = residual * free
-    gram, moment = np.empty((free.shape[1], m, m)), np.empty((free.shape[1], m))
-    for d in range(free.shape[1]):  # D is 1 or 2 here: a loop is cheaper than a (D, n, m) mask
-        rows = features[free[:, d]]
-        gram[d], moment[d] = rows.T @ rows, rows.T @ r[free[:, d], d]
-    s, v = np.linalg.eigh(gram)
+    inside the box, ``constant`` the squared error of the others. The least-squares error comes from
+    its residual, exact where the fit is."""
+    def least_error(least: np.ndarray) -> float:
+        fit = (residual - features @ least) * free
+        return float(np.vdot(fit, fit))
+
+    return minimise(Piece.of(features, residual, free), constant, lam, len(features), least_error)
+
+
+def minimise(piece: Piece, constant: float, lam: float, n: int, least_error=None) -> np.ndarray:
+    """The Δ (m, D) minimising f on ``piece``. ``least_error(Δ_LS)``: ‖M(r − ΦΔ_LS)‖² from the data; without
+    it, ‖M r‖² − Σ g²/s, which cancels to rounding where the fit is nearly exact (fine for a candidate
+    that is judged on the true loss afterwards)."""
+    outputs, m = piece.moment.shape
+    s, v = np.linalg.eigh(piece.gram)
     keep = s > _RCOND * max(float(s.max(initial=0.0)), 0.0)
-    g = (np.einsum("dmk,dm->dk", v, moment) * keep).ravel()
+    g = (np.einsum("dmk,dm->dk", v, piece.moment) * keep).ravel()
     s = np.where(keep, s, 1.0).ravel()  # a dropped direction has g = 0: any positive s leaves it out
 
     def delta(mu: float) -> np.ndarray:
-        return np.einsum("dmk,dk->md", v, (g / (s + mu)).reshape(v.shape[0], m))
+        return np.einsum("dmk,dk->md", v, (g / (s + mu)).reshape(outputs, m))
 
     least = delta(0.0)
-    fit = r - (features @ least) * free
-    q_least = float(constant + np.vdot(fit, fit))
     if lam == 0:
         return least  # least squares, least norm
-    q_zero = float(constant + np.vdot(r, r))
+    q_zero = constant + piece.squares
     # h(∞) = ‖Φᵀ M r‖ − λ√(n q(0)): not positive iff Δ = 0 is the minimiser (0 is in f's subgradient there).
     if np.sqrt(g @ g) <= lam * np.sqrt(n * q_zero):
-        return np.zeros((m, free.shape[1]))
+        return np.zeros((m, outputs))
+    q_least = constant + (least_error(least) if least_error else max(piece.squares - g @ (g / s), 0.0))
     inverse_s = 1.0 / s
 
     def h(mu: float) -> float:
