@@ -8,7 +8,9 @@ episode from a new start (episodic batches), ``~/proceed`` the next segment
 from where the robot stands (continuous batches: the world waits while the
 learner updates, so what it does then is fixed, not timing).
 ``realtime``: the world steps on the wall clock (× ``realtime_factor``) with
-the last valid command held between steps (zero-order hold).
+the last valid command held between steps (zero-order hold), from the first
+command on (until then it repeats the first observation, as lockstep does, so
+the robot never runs on commands that cannot reach it yet).
 
 A malformed command (wrong length, NaN/Inf, a step that is not a whole number)
 is rejected with its reason logged and changes nothing: the last valid command
@@ -113,6 +115,7 @@ class SimBridge(Node):
         self.waiting_since = self.reported_at = time.monotonic()  # lockstep: since the last advance or reset
         self.reported_step = 0
         self.latency = CommandLatency()
+        self.ticking = None  # realtime: the wall-clock timer, started by the first command (lockstep: never)
         self.finished, self.exit_code = False, 0
         # A run going on after a restart cannot replay its world (goal draws depend on the path driven): its
         # episodes from then on come from their own seed sequence, [seed, first_episode].
@@ -157,6 +160,8 @@ class SimBridge(Node):
             self.clipped_commands += 1
             self.get_logger().warn(f"command {action.tolist()} clipped to {clipped.tolist()}")
         if self.mode == "realtime":
+            if self.ticking is None:  # the first command: the control path is up, the clock starts
+                self.ticking = self.create_timer(self.dt_ns / 1e9 / self.realtime_factor, self._realtime_tick)
             self.latency.answered(step, time.perf_counter())
             if step >= self.command_step:  # an older answer arriving late changes nothing
                 self._execute(step, clipped)
@@ -179,15 +184,12 @@ class SimBridge(Node):
         self._startup_timer.cancel()
         self.waiting_since = time.monotonic()
         self._publish(reward=0.0)
-        if self.mode == "realtime":
-            self.create_timer(self.dt_ns / 1e9 / self.realtime_factor, self._realtime_tick)
-        else:
-            self.create_timer(REPUBLISH_S, self._republish_while_waiting)
+        self.create_timer(REPUBLISH_S, self._republish_while_waiting)
 
     def _republish_while_waiting(self) -> None:
         """A command can be lost before the controller's writer has matched the simulator's reader (the first
         step) and to nothing else on a reliable stream; the controller answers a repeated observation again."""
-        if not self.holding and time.monotonic() - self.waiting_since >= REPUBLISH_S:
+        if self.ticking is None and not self.holding and time.monotonic() - self.waiting_since >= REPUBLISH_S:
             self._publish(reward=self.last_reward)
 
     def _realtime_tick(self) -> None:
@@ -253,7 +255,7 @@ class SimBridge(Node):
 
     def _publish(self, reward: float) -> None:
         self.last_reward = reward
-        if self.mode == "realtime":
+        if self.ticking is not None:
             self.latency.published(self.step, time.perf_counter())
         t = stamp(*step_to_time(self.step, self.dt_ns))
         # Sensors first: they are the controller's critical path in lockstep; reward and clock feed the learner.
