@@ -73,7 +73,9 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
         "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true",
                             "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}",
                             "-p", f"wait_for_command_readers:={IDENTIFIED_READERS + record}",
-                            "-p", f"first_version:={resume['version']}"],
+                            "-p", f"first_version:={resume['version']}",
+                            *(["-p", f"max_theta_step:={float(config['dpo']['max_step'])}"]
+                              if config["dpo"].get("max_step") else [])],
         "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
                             "-p", f"episode_steps:={segment if lockstep else 0}", "-p", f"realtime_factor:={realtime_factor}",
                             "-p", f"wait_timeout:={float(wait_timeout)}",

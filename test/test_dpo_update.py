@@ -5,6 +5,9 @@ import numpy as np
 import pytest
 
 from dpo_ros.core import DPO, Batch, DPOConfig, LinearPolicy, RBFPolicy, StateGrid, TransitionModelConfig
+from dpo_ros.core.dpo import bounded_step
+from dpo_ros.experiments.config import resolve_config
+from dpo_ros.experiments.setups import make_dpo, task_setup
 from dpo_ros.tasks.minigolf import Minigolf
 from dpo_ros.tasks.rollout import rollout
 
@@ -184,3 +187,24 @@ def test_predictions_of_an_unchanged_theta_are_equal_and_absent_unless_asked():
     assert report.predicted_before == report.predicted_after and np.isfinite(report.predicted_before)
     config["dpo"]["predict"] = False
     assert make_dpo(config, setup).update(batch)[1].predicted_before is None
+
+
+def test_a_step_longer_than_max_step_is_shortened_along_its_direction():
+    theta = np.array([[0.0, 1.0], [2.0, -1.0]])
+    proposed = np.array([[4.0, 1.0], [0.0, -1.5]])  # largest move 4 (entry 0, 0)
+    bounded, scale = bounded_step(theta, proposed, 1.0)
+    assert scale == pytest.approx(0.25) and scale < 0.25
+    np.testing.assert_allclose(bounded, theta + 0.25 * (proposed - theta), rtol=1e-8)
+    assert np.abs(bounded - theta).max() < 1.0  # strictly inside: the controller's check cannot round over it
+    assert bounded_step(theta, proposed, 4.0) == (proposed, 1.0) and bounded_step(theta, proposed, None)[1] == 1.0
+
+
+def test_dpo_update_respects_max_step():
+    config = resolve_config("robot-adaptation", "dpo", ["batch.episodes=2", "batch.steps=40", "reference.episodes=1",
+                                                       "dpo.max_step=0.05"])
+    setup = task_setup(config, 0)
+    dpo = make_dpo(config, setup)
+    before = dpo.theta.copy()
+    rollout = setup.collect(lambda states, episodes: setup.policy.act(before, states), None)
+    theta, report = dpo.update(rollout.to_batch())
+    assert np.abs(theta - before).max() < 0.05 and report.step_scale < 1.0

@@ -34,6 +34,7 @@ dpo:
   projection_targets: nearest  # thesis; shifted: plus each sample's deviation from its cell's mean action (core/projection.py)
   rewards: cell           # R(X, a_j): the mean reward of the cell (thesis §6.3) or own: sample j's reward
   predict: true           # the δ-MDP's value of θ and θ' for every update: the calibration record
+  max_step: 1.0           # largest |θ'_ij − θ_ij| of one update, the controller's max_theta_step (bringup passes it)
 guard:                    # dpo_ros/adaptation/guard.py: roll back to the best executed θ when batches say worse
   enabled: true
   window: 3               # batches of the learned policies compared with the anchor (fast drops) ...

@@ -30,6 +30,9 @@ class DPOConfig:
     projection_patience: int = 100  # ... stopping once this many in a row found no lower loss
     projection_targets: str = "nearest"  # "nearest" (thesis) or "shifted" (projection.py)
     predict: bool = False  # evaluate θ and θ' in the δ-MDP (the calibration record; Σ k² pairs per batch)
+    # Largest |θ'_ij − θ_ij| of one update (the robot controller's max_theta_step): a longer step is shortened
+    # along its direction, so the learner never proposes what the controller would refuse. None: unbounded.
+    max_step: Optional[float] = None
     max_sweeps: int = 100_000
 
     def __post_init__(self) -> None:
@@ -43,6 +46,8 @@ class DPOConfig:
         if self.projection_targets not in PROJECTION_TARGETS:
             raise ValueError(f"dpo.projection_targets must be one of {', '.join(PROJECTION_TARGETS)}, "
                              f"got {self.projection_targets!r}")
+        if self.max_step is not None and not self.max_step > 0:
+            raise ValueError(f"dpo.max_step must be > 0 (or absent), got {self.max_step}")
         if self.projection_steps < 1:
             raise ValueError(f"dpo.projection_steps must be >= 1, got {self.projection_steps}")
 
@@ -66,9 +71,24 @@ class UpdateReport:
     predicted_after: Optional[float]
     seconds: dict  # per phase: model (with its own sub-phases as model.<name>), plan, targets, project, total
     model: dict = field(default_factory=dict)  # the transition model's own report (e.g. the MLE's)
+    step_scale: float = 1.0  # < 1: the projection's step was shortened to dpo.max_step by this factor
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+# Below the bound by far more than rounding: the controller recomputes |θ' − θ| and must not see it exceed.
+STEP_MARGIN = 1.0 - 1e-9
+
+
+def bounded_step(theta: np.ndarray, proposed: np.ndarray, max_step: Optional[float]) -> tuple[np.ndarray, float]:
+    """``proposed``, or θ + s (proposed − θ) with the largest s ≤ 1 for which no entry moves more than
+    ``max_step``; and s."""
+    largest = float(np.abs(proposed - theta).max()) if proposed.size else 0.0
+    if max_step is None or largest <= max_step:
+        return proposed, 1.0
+    scale = max_step / largest * STEP_MARGIN
+    return theta + scale * (proposed - theta), scale
 
 
 class DPO:
@@ -103,7 +123,8 @@ class DPO:
         t_targets = lap()
         fit = project(self.policy.features(batch.states), targets, self.policy.weights(self.theta), cfg.lam,
                       self.policy.action_low, self.policy.action_high)
-        self.theta = self.policy.check_theta(self.policy.theta_from_weights(fit.weights))
+        proposed = self.policy.check_theta(self.policy.theta_from_weights(fit.weights))
+        self.theta, step_scale = bounded_step(self.theta, proposed, cfg.max_step)
         t_project = lap()
         predicted = self._predict(mdp, batch) if cfg.predict else (None, None)
         t_predict = lap()
@@ -118,7 +139,7 @@ class DPO:
                                           for k, v in d.get("seconds", {}).items()},
                      "plan": t_plan, "targets": t_targets, "project": t_project, "predict": t_predict,
                      "total": clock[-1] - clock[0]},
-            model=mdp.diagnostics)
+            model=mdp.diagnostics, step_scale=step_scale)
         return self.theta.copy(), report
 
     def targets(self, batch: Batch, sample_cell: np.ndarray, optimal: np.ndarray) -> np.ndarray:
