@@ -21,6 +21,11 @@ TRANSITION_NAMES = {Transition.TRANSITION_CONFIGURE: "configure", Transition.TRA
                     Transition.TRANSITION_UNCONFIGURED_SHUTDOWN: "shutdown"}
 
 
+GOAL_STATES = {Transition.TRANSITION_CONFIGURE: "inactive", Transition.TRANSITION_ACTIVATE: "active",
+               Transition.TRANSITION_DEACTIVATE: "inactive", Transition.TRANSITION_CLEANUP: "unconfigured",
+               Transition.TRANSITION_UNCONFIGURED_SHUTDOWN: "finalized"}
+
+
 class TransitionFailed(RuntimeError):
     pass
 
@@ -33,8 +38,9 @@ def get_state(session: Session, node: str, timeout: float = 10.0) -> str:
 def change_state(session: Session, node: str, transition: int, timeout: float = 10.0) -> None:
     request = ChangeState.Request(transition=Transition(id=transition))
     if not session.call(ChangeState, f"{node}/change_state", request, timeout).success:
-        raise TransitionFailed(f"{node} refused the {TRANSITION_NAMES[transition]} transition "
-                               f"(it is {get_state(session, node)})")
+        state = get_state(session, node)
+        if state != GOAL_STATES[transition]:  # else a resent request found the transition done by the first one
+            raise TransitionFailed(f"{node} refused the {TRANSITION_NAMES[transition]} transition (it is {state})")
 
 
 def bring_up(session: Session, nodes: list[str], timeout: float = 10.0) -> None:

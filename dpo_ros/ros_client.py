@@ -12,6 +12,9 @@ import time
 from contextlib import contextmanager
 
 
+RESEND_AFTER_S = 5.0  # an unanswered request is sent again after this long
+
+
 class NodeMissing(RuntimeError):
     """A service of a node that is not on the domain (or did not answer in time)."""
 
@@ -37,10 +40,15 @@ class Session:
             client = self._clients[service] = self.node.create_client(srv_type, service)
         if not self.spin_until(client.service_is_ready, timeout):
             raise NodeMissing(f"{service} is not offered on ROS domain {self.domain_id} (is the node running?)")
-        future = client.call_async(request)
-        if not self.spin_until(future.done, timeout):
-            raise NodeMissing(f"{service} did not answer within {timeout:g} s")
-        return future.result()
+        # A request sent the moment the service looks ready can lose its response (the server's response writer
+        # has not matched this client's reader yet, a known middleware race): ask again until the deadline.
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            future = client.call_async(request)
+            if self.spin_until(future.done, min(RESEND_AFTER_S, deadline - time.monotonic())):
+                return future.result()
+            client.remove_pending_request(future)
+        raise NodeMissing(f"{service} did not answer within {timeout:g} s")
 
     def node_names(self, settle: float) -> set[str]:
         """Fully qualified names of the other nodes seen on the domain after ``settle`` seconds of discovery."""
