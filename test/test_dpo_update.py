@@ -201,10 +201,10 @@ def test_a_step_longer_than_max_step_is_shortened_along_its_direction():
 
 def test_dpo_update_respects_max_step():
     config = resolve_config("robot-adaptation", "dpo", ["batch.episodes=2", "batch.steps=40", "reference.episodes=1",
-                                                       "dpo.max_step=0.05"])
+                                                       "dpo.max_step=0.01"])
     setup = task_setup(config, 0)
     dpo = make_dpo(config, setup)
     before = dpo.theta.copy()
     rollout = setup.collect(lambda states, episodes: setup.policy.act(before, states), None)
     theta, report = dpo.update(rollout.to_batch())
-    assert np.abs(theta - before).max() < 0.05 and report.step_scale < 1.0
+    assert np.abs(theta - before).max() < 0.01 and report.step_scale < 1.0

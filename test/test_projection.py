@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dpo_ros.core import LinearPolicy, RBFPolicy
-from dpo_ros.bench.adam_projection import project_adam
+from dpo_ros.core.adam_projection import project_adam
 from dpo_ros.core.projection import clipped_loss, nearest_optimal_targets, project, shifted_targets
 
 

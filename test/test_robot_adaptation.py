@@ -49,10 +49,9 @@ def test_short_adaptation_run_improves_on_the_faulty_robot_without_random_action
     assert result["curves"]["random_actions"] == [0] * 8 and len(result["thetas"]) == 9
     assert set(result["references"]) == {"prefault_return", "postfault_return", "prefault_se", "postfault_se"}
     # Direction, on the reference's own episodes (paired: batch-to-batch luck cancels): the final θ
-    # scores 3.40 there against the faulty factory policy's 3.05 (seed 2). These settings on seeds 2–5
-    # gain 0.36, 0.52, 0.29, 0.81 (the Adam projection before 2026-12-15: 1.05, 0.51, 0.28, 0.84).
+    # scores 4.10 there against the faulty factory policy's 3.05 (seed 2).
     final = robot_policy_return(np.asarray(result["thetas"][-1]), world_settings(config["env"], 5, 200), 2, 5, 200)
-    assert final > result["references"]["postfault_return"] + 0.25
+    assert final > result["references"]["postfault_return"] + 0.5
 
 
 def test_the_learner_learns_from_the_worlds_rewards_in_order(monkeypatch):

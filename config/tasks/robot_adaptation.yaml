@@ -22,14 +22,17 @@ grid:                     # 5 bins on compass, gyro and magnetometer, one on acc
   high: null
   sink: false
 dpo:
-  alpha: 0.005            # step size of the Adam projection (the bench's baseline; the projection is exact)
+  # The thesis's gradient projection: these settings were tuned with it (seeds 100–103); the exact one
+  # (projection: exact) with them gave recovery 0.767 against 0.795 on seeds 100–101 (docs/results.md).
+  projection: adam
+  alpha: 0.005            # step size of the Adam projection
   lam: 0.01               # the pull toward the old θ (thesis 0.05): small steps are the guard's to undo
   model: delta
   lipschitz: 0.0
   horizon: 200            # γ = 1: finite-horizon planning over one episode
   epsilon: 1.0e-7
   tie_tolerance: 1.0e-6
-  projection_steps: 1000      # the Adam projection (the bench's baseline): steps at most
+  projection_steps: 1000      # the Adam projection's steps at most
   projection_patience: 100    # ... stopping once this many in a row found no lower loss
   projection_targets: nearest  # thesis; shifted: plus each sample's deviation from its cell's mean action (core/projection.py)
   rewards: cell           # R(X, a_j): the mean reward of the cell (thesis §6.3) or own: sample j's reward

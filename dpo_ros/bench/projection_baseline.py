@@ -6,7 +6,7 @@ from ..core.planner import plan
 from ..core.projection import project
 from ..core.transition_models import build_abstract_mdp
 from ..experiments.setups import make_dpo
-from .adam_projection import project_adam
+from ..core.adam_projection import project_adam
 from .model_baselines import median_seconds
 
 

@@ -9,18 +9,20 @@ import numpy as np
 
 from .batch import Batch
 from .abstract_mdp import TaskModel
+from .adam_projection import project_adam
 from .grid import StateGrid
 from .planner import evaluate_policy, plan
 from .projection import nearest_in_cell, nearest_optimal_targets, project, shifted_targets
 from .transition_models import TransitionModelConfig, build_abstract_mdp
 
 PROJECTION_TARGETS = ("nearest", "shifted")
+PROJECTIONS = ("exact", "adam")
 
 
 @dataclass(frozen=True)
 class DPOConfig:
     gamma: float
-    alpha: float  # learning rate of the Adam projection, the bench's baseline (bench/adam_projection.py)
+    alpha: float  # learning rate of the Adam projection (adam_projection.py)
     lam: float  # pull toward the previous θ in the projection
     model: TransitionModelConfig = field(default_factory=TransitionModelConfig)
     horizon: Optional[int] = None  # finite planning horizon (required for gamma = 1)
@@ -29,6 +31,7 @@ class DPOConfig:
     projection_steps: int = 1000  # the Adam baseline's steps at most
     projection_patience: int = 100  # ... stopping once this many in a row found no lower loss
     projection_targets: str = "nearest"  # "nearest" (thesis) or "shifted" (projection.py)
+    projection: str = "exact"  # "exact": projection.project; "adam": the thesis's gradient steps from θ
     predict: bool = False  # evaluate θ and θ' in the δ-MDP (the calibration record; Σ k² pairs per batch)
     # Largest |θ'_ij − θ_ij| of one update (the robot controller's max_theta_step): a longer step is shortened
     # along its direction, so the learner never proposes what the controller would refuse. None: unbounded.
@@ -46,6 +49,8 @@ class DPOConfig:
         if self.projection_targets not in PROJECTION_TARGETS:
             raise ValueError(f"dpo.projection_targets must be one of {', '.join(PROJECTION_TARGETS)}, "
                              f"got {self.projection_targets!r}")
+        if self.projection not in PROJECTIONS:
+            raise ValueError(f"dpo.projection must be one of {', '.join(PROJECTIONS)}, got {self.projection!r}")
         if self.max_step is not None and not self.max_step > 0:
             raise ValueError(f"dpo.max_step must be > 0 (or absent), got {self.max_step}")
         if self.projection_steps < 1:
@@ -121,8 +126,11 @@ class DPO:
         t_plan = lap()
         targets = self.targets(batch, mdp.sample_cell, result.optimal)
         t_targets = lap()
-        fit = project(self.policy.features(batch.states), targets, self.policy.weights(self.theta), cfg.lam,
-                      self.policy.action_low, self.policy.action_high)
+        features, weights = self.policy.features(batch.states), self.policy.weights(self.theta)
+        low, high = self.policy.action_low, self.policy.action_high
+        fit = (project(features, targets, weights, cfg.lam, low, high) if cfg.projection == "exact" else
+               project_adam(features, targets, weights, cfg.alpha, cfg.lam, cfg.projection_steps, low, high,
+                            cfg.projection_patience))
         proposed = self.policy.check_theta(self.policy.theta_from_weights(fit.weights))
         self.theta, step_scale = bounded_step(self.theta, proposed, cfg.max_step)
         t_project = lap()

@@ -117,7 +117,8 @@ def dpo_config(config: dict, gamma: float, horizon: int | None) -> DPOConfig:
     return DPOConfig(gamma=gamma, alpha=d["alpha"], lam=d["lam"], model=model, horizon=horizon,
                      epsilon=d["epsilon"], tie_tolerance=d["tie_tolerance"], projection_steps=d["projection_steps"],
                      projection_patience=d["projection_patience"], projection_targets=d["projection_targets"],
-                     predict=d.get("predict", False), max_step=d.get("max_step"))
+                     predict=d.get("predict", False), max_step=d.get("max_step"),
+                     projection=d.get("projection", "exact"))
 
 
 def make_dpo(config: dict, setup: TaskSetup) -> DPO:

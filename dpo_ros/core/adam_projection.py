@@ -1,10 +1,13 @@
-"""The projection's previous minimiser, Adam on the clipped loss: the baseline the bench and the tests
-hold ``core.projection.project`` against (same loss, same batch, same run)."""
+"""The thesis's gradient projection, Adam on the clipped loss from θ (``dpo.projection: adam``).
+
+Its step budget pulls toward θ beyond λ, which the robot's settings were tuned
+with; the bench and the tests also hold the exact ``projection.project``
+against it (same loss, same batch, same run)."""
 from __future__ import annotations
 
 import numpy as np
 
-from ..core.projection import ProjectionResult
+from .projection import ProjectionResult
 
 
 def project_adam(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, alpha: float, lam: float,
