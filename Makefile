@@ -8,10 +8,11 @@ STAMP := $(VENV)/.installed
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt requirements-test.txt requirements-ros.txt setup.py package.xml
+$(STAMP): requirements.txt requirements-test.txt requirements-ros.txt requirements-cluster.txt setup.py package.xml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -r requirements.txt -r requirements-test.txt -r requirements-ros.txt
+	$(PY) -m pip install --quiet -r requirements.txt -r requirements-test.txt -r requirements-ros.txt \
+		-r requirements-cluster.txt
 	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 

@@ -17,6 +17,8 @@ setup(
         (f"share/{PACKAGE}/config/tasks", glob("config/tasks/*.yaml")),
     ],
     install_requires=["setuptools"],
+    # seeds as Ray tasks (--cluster ray); the tested closure is pinned in requirements-cluster.txt
+    extras_require={"cluster": ["ray==2.60.0"]},
     zip_safe=True,
     maintainer="dpo_ros maintainers",
     maintainer_email="maintainers@dpo-ros.dev",

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -12,11 +13,23 @@ from .runner import run_experiment
 from .show import SHOWN_EPISODES, show_run
 
 
+def cluster_session(args):
+    """The Ray session ``--cluster ray`` asks for (shut down when the command ends), or none: local processes."""
+    if args.cluster == "local":
+        if args.ray_address is not None or args.ray_cpus is not None:
+            raise ValueError("--ray-address and --ray-cpus need --cluster ray")
+        return contextlib.nullcontext(None)
+    from .cluster import RayCluster
+
+    return RayCluster(args.ray_address, args.ray_cpus)
+
+
 def _run(args) -> int:
     config = resolve_with_options(args.task, args.algo, args.set or [], {"iterations": ("--iterations", args.iterations)})
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    run_experiment(config, seeds, Path(args.out), workers=args.workers, log_every=args.log_every,
-                   resume=args.resume)
+    with cluster_session(args) as cluster:
+        run_experiment(config, seeds, Path(args.out), workers=args.workers, log_every=args.log_every,
+                       resume=args.resume, cluster=cluster)
     return 0
 
 
@@ -48,14 +61,15 @@ def _sweep(args) -> int:
     """The grid-resolution study of §6.2: one run directory per grid, then one figure."""
     root = Path(args.out)
     dirs = []
-    for text in args.grids:
-        bins = _parse_grid(text)
-        config = resolve_with_options(args.task, args.algo, (args.set or []) + [f"grid.bins={bins}"],
-                                      {"iterations": ("--iterations", args.iterations)})
-        out = root / f"{args.algo}-{'x'.join(map(str, bins))}"
-        run_experiment(config, list(range(args.seeds)), out, workers=args.workers, log_every=args.log_every,
-                       resume=args.resume)
-        dirs.append(out)
+    grids = [_parse_grid(text) for text in args.grids]
+    with cluster_session(args) as cluster:
+        for bins in grids:
+            config = resolve_with_options(args.task, args.algo, (args.set or []) + [f"grid.bins={bins}"],
+                                          {"iterations": ("--iterations", args.iterations)})
+            out = root / f"{args.algo}-{'x'.join(map(str, bins))}"
+            run_experiment(config, list(range(args.seeds)), out, workers=args.workers, log_every=args.log_every,
+                           resume=args.resume, cluster=cluster)
+            dirs.append(out)
     print(plot_learning_figure(dirs, root / "grid_study.png"))
     return 0
 
@@ -112,8 +126,9 @@ def _faults(args) -> int:
     from .faults import run_suite
 
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    run_suite(args.algos, args.modes, args.offsets, seeds, Path(args.out), args.set or [], args.iterations,
-              args.workers)
+    with cluster_session(args) as cluster:
+        run_suite(args.algos, args.modes, args.offsets, seeds, Path(args.out), args.set or [], args.iterations,
+                  args.workers, cluster)
     return 0
 
 
@@ -121,6 +136,16 @@ def _show(args) -> int:
     for path in show_run(Path(args.run_dir), args.seed, args.iteration, args.episodes, args.video, args.output):
         print(path)
     return 0
+
+
+def add_cluster_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--cluster", choices=["local", "ray"], default="local",
+                        help="where seeds run: local processes (default) or Ray tasks (pip install '.[cluster]')")
+    parser.add_argument("--ray-address", default=None, metavar="ADDR",
+                        help="join the Ray cluster at ADDR (HOST:PORT of `ray start --head`, or auto); "
+                             "default: start a local Ray for this command")
+    parser.add_argument("--ray-cpus", type=int, default=None,
+                        help="CPUs of the local Ray (default: this machine's)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -139,6 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--log-every", type=int, default=None, help="print every N iterations per seed")
     run.add_argument("--resume", action="store_true",
                      help="load the seeds an earlier run into --out finished (OUT/seeds/) instead of running them")
+    add_cluster_options(run)
     run.set_defaults(func=_run)
     plot = sub.add_parser("plot", help="learning curves of one or more run directories")
     plot.add_argument("dirs", nargs="+")
@@ -173,6 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--workers", type=int, default=None, help="parallel seed processes (default: CPU count)")
     sweep.add_argument("--log-every", type=int, default=None, help="print every N iterations per seed")
     sweep.add_argument("--resume", action="store_true", help="keep the seeds each grid's run already finished")
+    add_cluster_options(sweep)
     sweep.set_defaults(func=_sweep)
     faults = sub.add_parser("faults", help="robot-adaptation over compass offsets, batch modes and algorithms")
     faults.add_argument("--algos", nargs="+", default=["dpo", "pgpe"])
@@ -184,6 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     faults.add_argument("--out", required=True, help="runs/<algo>-<mode>-<offset>/, faults.json, faults.md, faults.png")
     faults.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override any config value")
     faults.add_argument("--workers", type=int, default=None, help="parallel seed processes (default: CPU count)")
+    add_cluster_options(faults)
     faults.set_defaults(func=_faults)
     show = sub.add_parser("show", help="robot runs: trajectories.png (and robot.mp4) of the factory θ without and "
                                        "with the fault and of a learnt θ with it")

@@ -98,7 +98,7 @@ def suite_row(algo: str, mode: str, offset: float, results: list[dict], tail: in
 
 
 def run_suite(algos, modes, offsets, seeds: list[int], out: Path, sets=(), iterations=None,
-              workers: Optional[int] = None) -> list[dict]:
+              workers: Optional[int] = None, cluster=None) -> list[dict]:
     """Run (or resume) every combination, then write faults.json, faults.md and faults.png."""
     from .fault_report import write_report
 
@@ -112,10 +112,11 @@ def run_suite(algos, modes, offsets, seeds: list[int], out: Path, sets=(), itera
         config = suite_config(algo, mode, offset, sets, iterations)
         run_dir = out / "runs" / run_name(algo, mode, offset)
         print(f"[{n}/{len(combos)}] {run_name(algo, mode, offset)}", flush=True)
-        run_experiment(config, seeds, run_dir, workers=workers, resume=True)
+        summary = run_experiment(config, seeds, run_dir, workers=workers, resume=True, cluster=cluster)
         done = load_seed_results(config, seeds, run_dir)
         results[run_name(algo, mode, offset)] = [done[s] for s in seeds]
-        rows.append(suite_row(algo, mode, offset, results[run_name(algo, mode, offset)]))
+        rows.append({**suite_row(algo, mode, offset, results[run_name(algo, mode, offset)]),
+                     "commit": summary["provenance"]["commit"], "date": summary["provenance"]["date"]})
         write_json_atomic(out / "faults.json", {"rows": rows, "sets": list(sets)})
     write_report(rows, out, results)
     return rows

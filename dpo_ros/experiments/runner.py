@@ -14,6 +14,7 @@ import numpy as np
 
 from ..adaptation import step_records
 from .agents import make_agent
+from .provenance import stamp
 from .recovery import recovery
 from .setups import task_setup
 
@@ -130,8 +131,9 @@ def seed_result_path(out: Path, seed: int) -> Path:
     return out / "seeds" / f"seed{seed}.json"
 
 
-def load_seed_results(config: dict, seeds: list[int], out: Path) -> dict[int, dict]:
-    """Finished seeds of an earlier run into ``out``; a seed run with another config is an error."""
+def load_seed_files(config: dict, seeds: list[int], out: Path) -> dict[int, dict]:
+    """The seed files of an earlier run into ``out`` (config, result and, since they were recorded, the commit
+    and date it ran at); a seed run with another config is an error."""
     done = {}
     for seed in seeds:
         path = seed_result_path(out, seed)
@@ -140,48 +142,72 @@ def load_seed_results(config: dict, seeds: list[int], out: Path) -> dict[int, di
             if stored["config"] != json.loads(json.dumps(config)):
                 raise ValueError(f"{path} was run with a different config; resume with the same settings "
                                  f"or choose another --out")
-            done[seed] = stored["result"]
+            done[seed] = stored
     return done
 
 
+def load_seed_results(config: dict, seeds: list[int], out: Path) -> dict[int, dict]:
+    """Finished seeds' results of an earlier run into ``out``."""
+    return {seed: stored["result"] for seed, stored in load_seed_files(config, seeds, out).items()}
+
+
+def seeds_by_commit(stored: dict[int, dict]) -> dict[str, list[int]]:
+    """Which commit ran which seed (``unknown``: a seed file from before the commit was recorded)."""
+    by_commit: dict[str, list[int]] = {}
+    for seed, entry in sorted(stored.items()):
+        by_commit.setdefault(entry.get("commit", "unknown"), []).append(seed)
+    return by_commit
+
+
 def run_experiment(config: dict, seeds: list[int], out: Path, workers: Optional[int] = None,
-                   log_every: Optional[int] = None, resume: bool = False) -> dict:
+                   log_every: Optional[int] = None, resume: bool = False, cluster=None) -> dict:
     """Run every seed, keep each one's result under ``out/seeds`` as it finishes, then summarise.
 
-    With ``resume`` the seeds already kept there are loaded instead of run again.
+    With ``resume`` the seeds already kept there are loaded instead of run again. ``cluster`` (a
+    ``cluster.RayCluster`` session) runs the seeds as its tasks instead of local processes.
     """
     out.mkdir(parents=True, exist_ok=True)
     iterations = config["iterations"]
-    done = load_seed_results(config, seeds, out) if resume else {}
+    stored = load_seed_files(config, seeds, out) if resume else {}
+    done = {seed: entry["result"] for seed, entry in stored.items()}
     todo = [s for s in seeds if s not in done]
     log_every = log_every or (1 if iterations * len(seeds) <= 1000 else max(1, iterations // 50))
     workers = max(1, min(len(todo), workers or os.cpu_count() or 1))
     solver_workers = config.get("dpo", {}).get("solver_workers", 1)
-    if workers > 1 and solver_workers > 1:
+    if cluster is None and workers > 1 and solver_workers > 1:
         # Both would share the same cores, and a seed process cannot host the solver's own pool.
         raise ValueError(f"dpo.solver_workers={solver_workers} needs the seeds run one at a time: "
                          f"pass --workers 1 (or leave dpo.solver_workers at 1 for {workers} seed processes)")
     kept = f", {len(done)} seed(s) kept from an earlier run" if done else ""
+    where = cluster.describe() if cluster is not None else f"{workers} worker process(es)"
     print(f"{config['task']} / {config['algo']}: seeds {seeds[0]}..{seeds[-1]}, {iterations} iterations, "
-          f"{workers} worker process(es){kept} -> {out}", flush=True)
+          f"{where}{kept} -> {out}", flush=True)
+    produced = stamp()
 
     def keep(result: dict) -> None:
         path = seed_result_path(out, result["seed"])
         path.parent.mkdir(exist_ok=True)
-        write_json_atomic(path, {"config": config, "result": result})
+        write_json_atomic(path, {"config": config, "result": result, **produced})
         write_json_atomic(out / f"thetas_seed{result['seed']}.json", result["thetas"])
         done[result["seed"]] = result
+        stored[result["seed"]] = produced
 
-    if workers == 1:
+    if not todo:
+        pass
+    elif cluster is not None:
+        cluster.run_seeds(config, todo, keep)
+    elif workers == 1:
         progress = _DirectPrinter(iterations, log_every)
         for s in todo:
             keep(run_seed(config, s, progress))
-    elif todo:
+    else:
         _run_parallel(config, todo, workers, iterations, log_every, keep)
     results = [done[s] for s in seeds]
     for r in results:  # again for seeds kept by an earlier run
         write_json_atomic(out / f"thetas_seed{r['seed']}.json", r["thetas"])
     summary = summarise(config, results)
+    # The summary's own commit and date, and which commit ran each seed (a resumed run may mix them).
+    summary["provenance"] = {**produced, "seeds_run_at": seeds_by_commit(stored)}
     write_json_atomic(out / "summary.json", summary)
     s = summary["summary"]
     print(f"done: mean return over iterations {s['return_mean_over_iterations']:.3f}, final {s['return_final']:.3f},"
