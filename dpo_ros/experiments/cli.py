@@ -1,4 +1,5 @@
-"""Command line: ``python -m dpo_ros.experiments run|sweep|faults|plot|table|evaluate|factory|show`` (also ``dpo-experiment``)."""
+"""Command line: ``python -m dpo_ros.experiments run|sweep|faults|plot|table|evaluate|factory|show|reproduce``
+(also ``dpo-experiment``)."""
 from __future__ import annotations
 
 import argparse
@@ -132,6 +133,18 @@ def _faults(args) -> int:
     return 0
 
 
+def _reproduce(args) -> int:
+    from .render import update_docs
+    from .reproduce import reproduce
+
+    with cluster_session(args) as cluster:
+        reproduce(Path(args.out), args.scale, args.parts, cluster, args.workers)
+    if args.update_docs:
+        replaced = update_docs(Path(args.out), Path(args.update_docs), args.parts)
+        print(f"{args.update_docs}: rewrote the blocks {', '.join(replaced) or '(none)'}")
+    return 0
+
+
 def _show(args) -> int:
     for path in show_run(Path(args.run_dir), args.seed, args.iteration, args.episodes, args.video, args.output):
         print(path)
@@ -213,6 +226,20 @@ def build_parser() -> argparse.ArgumentParser:
     faults.add_argument("--workers", type=int, default=None, help="parallel seed processes (default: CPU count)")
     add_cluster_options(faults)
     faults.set_defaults(func=_faults)
+    from .reproduce import PARTS
+
+    reproduce = sub.add_parser("reproduce", help="every experiment behind docs/results.md, then its tables and "
+                                                 "figures (OUT/tables, OUT/figures); resumable")
+    reproduce.add_argument("--scale", choices=["smoke", "full"], default="full",
+                           help="full: the settings of docs/results.md; smoke: 2 seeds, 3 iterations, tiny batches")
+    reproduce.add_argument("--out", required=True)
+    reproduce.add_argument("--parts", nargs="+", choices=list(PARTS), default=None, help="default: all")
+    reproduce.add_argument("--workers", type=int, default=None, help="parallel seed processes (default: CPU count)")
+    reproduce.add_argument("--update-docs", default=None, metavar="MARKDOWN",
+                           help="rewrite the <!-- reproduce:… --> blocks of MARKDOWN (docs/results.md) from the "
+                                "finished parts and copy their figures beside it (--scale full only)")
+    add_cluster_options(reproduce)
+    reproduce.set_defaults(func=_reproduce)
     show = sub.add_parser("show", help="robot runs: trajectories.png (and robot.mp4) of the factory θ without and "
                                        "with the fault and of a learnt θ with it")
     show.add_argument("run_dir", help="an offline robot-adaptation run directory or a bringup run directory")
