@@ -6,11 +6,12 @@ import subprocess
 from pathlib import Path
 
 _SOURCE = Path(__file__).resolve().parents[2]
+RESULT_SOURCES = ("dpo_ros", "sim_bridge", "config", "setup.py")  # what a result can depend on (docs/ cannot)
 
 
 def code_commit() -> str:
-    """``git rev-parse --short HEAD`` of the dpo_ros checkout, ``-dirty`` when tracked files differ from it;
-    ``unknown`` for an installed copy outside a git checkout."""
+    """``git rev-parse --short HEAD`` of the dpo_ros checkout, ``-dirty`` when the tracked code or config that
+    results depend on differs from it (documentation does not count); ``unknown`` outside a git checkout."""
     def git(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run(["git", "-C", str(_SOURCE), *args], capture_output=True, text=True)
 
@@ -20,7 +21,7 @@ def code_commit() -> str:
         return "unknown"
     if head.returncode != 0:
         return "unknown"
-    dirty = git("diff", "--quiet", "HEAD", "--").returncode != 0
+    dirty = git("diff", "--quiet", "HEAD", "--", *RESULT_SOURCES).returncode != 0
     return head.stdout.strip() + ("-dirty" if dirty else "")
 
 
