@@ -173,6 +173,7 @@ def cost_table(manifest: dict) -> str | None:
 
 def render_figures(out: Path) -> list[Path]:
     from .fault_report import plot_calibration, plot_suite
+    from .faults import run_name
     from .plots import plot_learning_figure, plot_visitation
     from .runner import load_seed_results
     from .show import show_run
@@ -192,7 +193,8 @@ def render_figures(out: Path) -> list[Path]:
         rows = json.loads((suite / "faults.json").read_text())["rows"]
         made.append(plot_suite(rows, figures / "fault_suite.png"))
         results = {}
-        for run in sorted((suite / "runs").iterdir()):
+        for row in rows:  # in the suite's order, as its own calibration.png
+            run = suite / "runs" / run_name(row["algo"], row["mode"], row["offset"])
             stored = load_summaries([run])[0]
             done = load_seed_results(stored["config"], stored["seeds"], run)
             results[run.name] = [done[s] for s in stored["seeds"]]
