@@ -57,7 +57,8 @@ def build_config(args) -> dict:
 def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float,
                   wait_timeout: float = 60.0, record: bool = True, resume: dict | None = None) -> dict[str, list[str]]:
     """The node processes' command lines; ``resume`` (``RunStore.resume_point``) continues a stored run: the
-    controller with its θ and version, the simulator past its episodes and steps."""
+    controller with its θ and version (and every version the run executed, so rollbacks to them pass), the
+    simulator past its episodes and steps."""
     py = [sys.executable, "-m"]
     batch, lockstep = config["batch"], mode == "lockstep"
     # Lockstep: the world holds after every episode (episodic) or batch segment (continuous) until the learner
@@ -74,6 +75,7 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
                             "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}",
                             "-p", f"wait_for_command_readers:={IDENTIFIED_READERS + record}",
                             "-p", f"first_version:={resume['version']}",
+                            "-p", f"executed_versions:={RunStore(run_dir).versions_path}",
                             *(["-p", f"max_theta_step:={float(config['dpo']['max_step'])}"]
                               if config["dpo"].get("max_step") else [])],
         "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",

@@ -10,12 +10,17 @@ learner updates, so what it does then is fixed, not timing).
 ``realtime``: the world steps on the wall clock (× ``realtime_factor``) with
 the last valid command held between steps (zero-order hold), from the first
 command on (until then it repeats the first observation, as lockstep does, so
-the robot never runs on commands that cannot reach it yet).
+the robot never runs on commands that cannot reach it yet); with no command
+for ``command_timeout`` seconds (a dead controller) the robot stops (zero
+command), counted and reported (WARN), until commands come again.
 
-A malformed command (wrong length, NaN/Inf, a step that is not a whole number)
-is rejected with its reason logged and changes nothing: the last valid command
-stays in force. Out-of-range controls are clipped to [−1, 1] and counted.
-The compass fault is the dynamic parameter ``compass_offset_deg``.
+A malformed command (NaN/Inf, a stamp off the step grid, another frame) or one
+from another node than ``controller_node`` is refused (``wire_guard``: counted
+per source, logged, on ``/diagnostics``) and changes nothing: the last valid
+command stays in force. Out-of-range controls are clipped to [−1, 1] and
+counted. The compass fault is the dynamic parameter ``compass_offset_deg``;
+every other parameter is read-only (``sim_parameters``). Holding in lockstep,
+the simulator says so on ``~/holding`` for the controller's watchdog.
 
 No silent stall: in lockstep, waiting longer than ``wait_timeout`` seconds
 for the controller's command or the learner's reset logs exactly what it
@@ -25,92 +30,72 @@ real-time factor, refused commands.
 """
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, MagneticField
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from dpo_ros.nodes.command_hold import CommandHold
 from dpo_ros.nodes.health import sim_health
 from dpo_ros.nodes.latency import CommandLatency
 from dpo_ros.nodes.ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, STREAM_QOS,
                                       diagnostic_array, spin_main, stamp)
 from dpo_ros.nodes.publisher_identity import IdentifiedSubscription
-from dpo_ros.nodes.wire import MalformedMessage, decode_command, fill_command, step_to_time
+from dpo_ros.nodes.sim_parameters import FAULT, declare_sim_parameters, fault_problem
+from dpo_ros.nodes.wire import BASE_FRAME, decode_command, fill_command, step_to_time
+from dpo_ros.nodes.wire_guard import FOREIGN, MALFORMED, Refusals
 from sim_bridge.messages import reward_message, sensor_messages
-from sim_bridge.world import WORLD_KEYS, World, WorldConfig
+from sim_bridge.world import WORLD_KEYS, World
 
-MODES = ("lockstep", "realtime")
 STALLED_EXIT_CODE = 3
+HOLD_ANNOUNCE_S = 0.1  # lockstep: how often a hold is announced to the controller (its stale_timeout is 0.5 s)
 REPUBLISH_S = 0.5  # lockstep: resend the step's observation when its command is this late (lost or unmatched)
 
 
 class SimBridge(Node):
     def __init__(self) -> None:
         super().__init__("sim_bridge")
-        world_defaults = WorldConfig()
-        self.declare_parameter("seed", 0, ParameterDescriptor(description="world seed (goal and yaw sequence)"))
-        self.declare_parameter("mode", "lockstep", ParameterDescriptor(description="lockstep | realtime"))
-        self.declare_parameter("realtime_factor", 1.0, ParameterDescriptor(description="realtime: sim speed-up"))
-        self.declare_parameter("episode_steps", 0, ParameterDescriptor(
-            description="lockstep: hold after this many steps of an episode or segment until ~/reset or "
-                        "~/proceed (0: never hold)"))
-        self.declare_parameter("wait_timeout", 60.0, ParameterDescriptor(
-            description="lockstep: wall seconds to wait for a command or a reset before giving up (0: forever)"))
-        self.declare_parameter("controller_node", "controller", ParameterDescriptor(
-            description="the only node whose cmd_vel commands are executed"))
-        self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
-            description="subscribers every sensor topic must have before the first observation"))
-        self.declare_parameter("first_episode", 0, ParameterDescriptor(read_only=True, description=(
-            "index of the first episode, and its first step, for a run that goes on after a restart")))
-        self.declare_parameter("first_step", 0, ParameterDescriptor(read_only=True))
-        for name in WORLD_KEYS:
-            # Only the fault may change at run time; the other constants shape the world when it is built.
-            descriptor = (ParameterDescriptor(
-                description="goal-compass fault in degrees (counter-clockwise); may change at run time")
-                if name == "compass_offset_deg" else ParameterDescriptor(read_only=True))
-            self.declare_parameter(name, getattr(world_defaults, name), descriptor)
-        p = {name: self.get_parameter(name).value for name in
-             ("seed", "mode", "realtime_factor", "episode_steps", *WORLD_KEYS, "wait_timeout", "controller_node",
-              "wait_for_subscribers", "first_episode", "first_step")}
-        if p["mode"] not in MODES:
-            raise ValueError(f"sim_bridge mode must be one of {MODES}, got {p['mode']!r}")
-        if not p["realtime_factor"] > 0:
-            raise ValueError(f"realtime_factor must be > 0, got {p['realtime_factor']}")
+        p = declare_sim_parameters(self)
         self.mode, self.episode_steps = p["mode"], int(p["episode_steps"])
         self.realtime_factor, self.wait_timeout = p["realtime_factor"], p["wait_timeout"]
         self.controller, self.wait_for_subscribers = f"/{p['controller_node']}", int(p["wait_for_subscribers"])
         self.world = World({k: p[k] for k in WORLD_KEYS}, seed=int(p["seed"]))
         self.dt_ns = self.world.config.control_period_ns
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
 
         self.sensor_pubs = [self.create_publisher(t, n, STREAM_QOS) for t, n in (
             (Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
             (Vector3Stamped, "goal_compass"))]
         self.pub_reward = self.create_publisher(Vector3Stamped, "reward", HISTORY_QOS)
         self.pub_clock = self.create_publisher(Clock, "/clock", STREAM_QOS)
-        self.commands = IdentifiedSubscription(self, TwistStamped, "cmd_vel", STREAM_QOS, self._on_command)
+        self.refusals = Refusals(self.get_logger().error)
+        self.commands = IdentifiedSubscription(self, TwistStamped, "cmd_vel", STREAM_QOS, self.refusals.guarded(
+            "cmd_vel", self.controller, lambda m: decode_command(m, self.dt_ns), self._on_command, "drives the robot",
+            noun="a cmd_vel command"))
         self.pub_executed = self.create_publisher(TwistStamped, "~/executed_cmd_vel", HISTORY_QOS)
+        self.pub_holding = self.create_publisher(Header, "~/holding", STREAM_QOS)
         self.create_service(Trigger, "~/reset", lambda request, response: self._release(response, reset=True))
         self.create_service(Trigger, "~/proceed", lambda request, response: self._release(response, reset=False))
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+        steady = RclpyClock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=steady)
+        self.create_timer(HOLD_ANNOUNCE_S, self._announce_hold, clock=steady)
 
         self.step = int(p["first_step"])  # control steps since the run's start; stamps are step · dt
         self.episode = int(p["first_episode"])
         self.steps_in_episode = 0
-        self.command, self.command_step = np.zeros(2), -1  # last valid command (zero-order hold), its step
+        self.hold = CommandHold(p["command_timeout"])  # realtime: the command in force (zero-order hold)
         self.commands_seen = 0
-        self.rejected_commands = 0
-        self.foreign_commands = 0
         self.clipped_commands = 0
         self.waiting_since = self.reported_at = time.monotonic()  # lockstep: since the last advance or reset
         self.reported_step = 0
@@ -126,35 +111,27 @@ class SimBridge(Node):
 
     # -- parameters -------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
+        """Validation only (ROS applies none of a request this rejects); the fault is applied after the set."""
         for param in params:
-            if param.name == "compass_offset_deg":
-                value = param.value
-                if not isinstance(value, (int, float)) or not math.isfinite(value):
-                    return SetParametersResult(successful=False, reason="compass_offset_deg must be a finite number")
+            reason = fault_problem(param.value) if param.name == FAULT else ""
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params) -> None:
         for param in params:
-            if param.name == "compass_offset_deg":
+            if param.name == FAULT:
                 self.world.compass_offset_deg = float(param.value)  # between steps: callbacks are serialised
                 self.get_logger().warn(f"compass offset set to {float(param.value):g}°")
-        return SetParametersResult(successful=True)
 
     # -- commands ---------------------------------------------------------
     @property
     def holding(self) -> bool:
         return self.mode == "lockstep" and 0 < self.episode_steps <= self.steps_in_episode
 
-    def _on_command(self, msg: TwistStamped, publisher) -> None:
-        if publisher != self.controller:
-            self.foreign_commands += 1
-            self.get_logger().error(f"refused a cmd_vel command from {publisher or 'an unnamed node'}: only "
-                                    f"{self.controller} drives the robot ({self.foreign_commands} refused)",
-                                    throttle_duration_sec=1.0)
-            return
-        try:
-            step, action = decode_command(msg, self.dt_ns)
-        except MalformedMessage as err:
-            self.rejected_commands += 1
-            self.get_logger().error(f"rejected command: {err}; keeping {self.command.tolist()}")
-            return
+    def _on_command(self, command: tuple[int, np.ndarray]) -> None:
+        """A decoded command of the controller (``wire_guard`` refused anything else)."""
+        step, action = command
         clipped = np.clip(action, -1.0, 1.0)
         if not np.array_equal(clipped, action):
             self.clipped_commands += 1
@@ -163,17 +140,18 @@ class SimBridge(Node):
             if self.ticking is None:  # the first command: the control path is up, the clock starts
                 self.ticking = self.create_timer(self.dt_ns / 1e9 / self.realtime_factor, self._realtime_tick)
             self.latency.answered(step, time.perf_counter())
-            if step >= self.command_step:  # an older answer arriving late changes nothing
-                self._execute(step, clipped)
+            if self.hold.silent_for(time.monotonic()) is not None:
+                self.get_logger().info(f"commands again from {self.controller} at step {step}: the robot moves on")
+            if self.hold.offer(step, clipped, time.monotonic()):
+                self._record(step, clipped)
             return
         if step != self.step or self.holding:
             return  # an answer to an older observation, or the episode is over: nothing to do
-        self._execute(step, clipped)
-        self._advance()
+        self._record(step, clipped)
+        self._advance(clipped)
 
-    def _execute(self, step: int, action: np.ndarray) -> None:
-        """Put a command in force and record it: the record is what ``audit --bag`` checks."""
-        self.command, self.command_step = action, step
+    def _record(self, step: int, action: np.ndarray) -> None:
+        """A command executed: the record is what ``audit --bag`` checks."""
         self.commands_seen += 1
         self.pub_executed.publish(fill_command(TwistStamped(), step, action, self.dt_ns))
 
@@ -193,12 +171,22 @@ class SimBridge(Node):
             self._publish(reward=self.last_reward)
 
     def _realtime_tick(self) -> None:
-        self._advance()
+        now, timeouts = time.monotonic(), self.hold.timeouts
+        command = self.hold.current(now)
+        if self.hold.timeouts > timeouts:
+            self.get_logger().warn(f"no command from {self.controller} for {self.hold.silent_for(now):.2f} s: "
+                                   "stopping the robot (zero command) until commands resume")
+        self._advance(command)
+
+    def _announce_hold(self) -> None:
+        """Lockstep, holding for the learner: the controller's watchdog is told the stream is held, not stale."""
+        if self.holding:
+            self.pub_holding.publish(Header(stamp=stamp(*step_to_time(self.step, self.dt_ns)), frame_id=BASE_FRAME))
 
     # -- stepping ---------------------------------------------------------
-    def _advance(self) -> None:
+    def _advance(self, command: np.ndarray) -> None:
         self.waiting_since = time.monotonic()
-        _, reward, _ = self.world.step(self.command)
+        _, reward, _ = self.world.step(command)
         self.step += 1
         self.steps_in_episode += 1
         self._publish(reward=reward)
@@ -233,8 +221,8 @@ class SimBridge(Node):
             return (f"waited {waited:.1f} s for ~/reset or ~/proceed (from the learner) at the end of episode "
                     f"{self.episode}, step {self.step}")
         return (f"waited {waited:.1f} s for the command of step {self.step} on cmd_vel from {self.controller} "
-                f"({self.commands_seen} commands executed, {self.foreign_commands} foreign and "
-                f"{self.rejected_commands} malformed refused)")
+                f"({self.commands_seen} commands executed, {self.refusals.total(FOREIGN)} foreign and "
+                f"{self.refusals.total(MALFORMED)} malformed refused)")
 
     def _report(self) -> None:
         now = time.monotonic()
@@ -243,9 +231,12 @@ class SimBridge(Node):
         waiting_for = self._waiting_for()
         health = sim_health(mode=self.mode, step=self.step, steps_per_s=steps / elapsed,
                             realtime_factor=steps * self.dt_ns / 1e9 / elapsed, target_factor=self.realtime_factor,
-                            rejected_commands=self.rejected_commands, foreign_commands=self.foreign_commands,
-                            waiting_for=waiting_for, latency_s=self.latency.since_last_report(),
-                            latency_summary=self.latency.summary(), dt_s=self.dt_ns / 1e9)
+                            rejected_commands=self.refusals.total(MALFORMED),
+                            foreign_commands=self.refusals.total(FOREIGN), waiting_for=waiting_for,
+                            latency_s=self.latency.since_last_report(), latency_summary=self.latency.summary(),
+                            dt_s=self.dt_ns / 1e9, command_timeouts=self.hold.timeouts,
+                            timed_out=self.hold.silent_for(now) if self.ticking is not None else None,
+                            refused=self.refusals.values())
         self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
         if waiting_for and self.exit_code == STALLED_EXIT_CODE:
             self.finished = True  # one period after the ERROR went out, so that it reaches its subscribers
@@ -263,7 +254,6 @@ class SimBridge(Node):
             pub.publish(msg)
         self.pub_reward.publish(reward_message(t, reward, self.episode, self.steps_in_episode))
         self.pub_clock.publish(Clock(clock=t))
-
 
     def destroy_node(self) -> None:
         if self.mode == "realtime":

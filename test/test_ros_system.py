@@ -508,9 +508,8 @@ def test_sim_bridge_rejects_malformed_commands_and_clips_out_of_range(tmp_path):
             assert spin_until(lambda: 1 in rewards)
     finally:
         stop(proc)
-    text = log.read_text()
-    assert text.count("rejected command") == 5
-    assert "NaN or Inf" in text and "control-step grid" in text and "frame_id" in text and "linear.y" in text
+    text = log.read_text()  # refusals are logged once per source and period (wire_guard): the first one here
+    assert text.count("refused a cmd_vel command from /test_probe") == 1 and "NaN or Inf" in text
     assert "clipped to [1.0, -0.5]" in text
 
 

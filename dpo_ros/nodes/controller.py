@@ -18,11 +18,15 @@ on the latched ``policy_updates`` topic. Every policy action is published on
 audit. If sensor data goes stale for ``stale_timeout`` wall seconds or an
 observation holds NaN/Inf, the controller commands zero and says so; it
 resumes when valid data returns. Those safety stops are not policy actions
-and are not published as transitions.
+and are not published as transitions. A lockstep simulator holding for the
+learner announces it on ``sim_bridge/holding`` (every 0.1 s, the held step's
+stamp): while announcements naming the step last observed keep coming, the
+stream is held, not stale. Every subscription goes through ``wire_guard``.
 """
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -31,7 +35,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Imu, MagneticField
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 
 from ..core import LinearPolicy
 from ..experiments.setups import load_factory_theta
@@ -40,8 +44,10 @@ from .publisher_identity import IdentifiedSubscription
 from .health import controller_health
 from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS,
                          diagnostic_array, spin_main, stamp_ns)
-from .theta_validation import validate_theta
+from .run_store import read_versions
+from .theta_validation import executed_versions, validate_theta
 from .wire import encode_policy_update, encode_transition, fill_command
+from .wire_guard import FOREIGN, Refusals
 
 ROWS, COLS = 2, 9
 
@@ -65,12 +71,16 @@ class Controller(LifecycleNode):
             read_only=True, description="policy version of the initial θ (a run that goes on after a restart)"))
         self.declare_parameter("wait_for_command_readers", 0, ParameterDescriptor(read_only=True, description=(
             "matched cmd_vel readers before the first answer: none of them (simulator, recorder) misses one")))
+        self.declare_parameter("executed_versions", "", ParameterDescriptor(read_only=True, description=(
+            "a run's policy_versions.json: the versions it executed before a restart, so rollbacks to them pass")))
         self.policy = LinearPolicy(COLS, -np.ones(ROWS), np.ones(ROWS))
         initial, reason = validate_theta(self.get_parameter("theta").value, np.zeros((ROWS, COLS)), np.inf)
         if initial is None:
             raise ValueError(f"initial theta rejected: {reason}")
         self.theta, self.pending, self.version = initial, None, self.get_parameter("first_version").value
-        self.executed = [initial]  # every version's θ: a rollback to one of them is exempt from the step bound
+        # Every version's θ: a rollback to one of them is exempt from the step bound.
+        self.executed = executed_versions(self._stored_versions(), ROWS * COLS)
+        self.executed.add(initial)
         self.dt_ns = int(round(self.get_parameter("dt").value * 1e9))
         self.sim = f"/{self.get_parameter('sim_node').value}"
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -80,7 +90,9 @@ class Controller(LifecycleNode):
         self.configured = False
         self.stopped = False  # commanding zero because of stale or invalid data
         self.last_step = None  # no observation yet
-        self.safety_stops = self.rejected_updates = self.foreign_messages = 0
+        self.safety_stops = self.rejected_updates = 0
+        self.refusals = Refusals(self.get_logger().error)
+        self.held_until = 0.0  # monotonic time until which the simulator's last hold announcement holds
         self.last_rejection = None  # reason of the latest θ request, cleared by an accepted one
         self.finished = False  # spin_main's loop ends after the shutdown transition
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
@@ -90,9 +102,15 @@ class Controller(LifecycleNode):
     # -- lifecycle --------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.assembler = ObservationAssembler()
-        self.subscriptions_ = [IdentifiedSubscription(self, msg_type, topic, STREAM_QOS, self._sensor_callback(topic))
-                               for msg_type, topic in ((Imu, "imu"), (MagneticField, "magnetic_field"),
-                                                       (Vector3Stamped, "velocity"), (Vector3Stamped, "goal_compass"))]
+        guarded = self.refusals.guarded
+        self.subscriptions_ = [IdentifiedSubscription(self, msg_type, topic, STREAM_QOS, guarded(
+            topic, self.sim, lambda m, t=topic: (m.header.stamp, readings_of(t, m)),
+            lambda value, t=topic: self._add(t, *value), "feeds the controller", noun=f"{topic} data"))
+            for msg_type, topic in ((Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
+                                    (Vector3Stamped, "goal_compass"))]
+        self.subscriptions_.append(IdentifiedSubscription(self, Header, f"{self.sim}/holding", STREAM_QOS, guarded(
+            f"{self.sim}/holding", self.sim, lambda m: stamp_ns(m.stamp) // self.dt_ns, self._held_at,
+            "feeds the controller")))
         self.pub_cmd = self.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
         self.pub_transition = self.create_publisher(Float64MultiArray, "transitions", HISTORY_QOS)
         self.pub_update = self.create_publisher(Float64MultiArray, "policy_updates", LATCHED_QOS)
@@ -168,21 +186,21 @@ class Controller(LifecycleNode):
         if self.pending is None:
             return
         self.theta, self.pending = self.pending, None
-        self.executed.append(self.theta)
+        self.executed.add(self.theta)
         self.version += 1
         self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
         self.get_logger().info(f"policy version {self.version} in force")
 
+    def _stored_versions(self) -> dict:
+        path = self.get_parameter("executed_versions").value
+        return read_versions(Path(path)) if path else {}
+
     # -- sensors ----------------------------------------------------------
-    def _sensor_callback(self, source: str):
-        def on_sensor(msg, publisher) -> None:
-            if publisher != self.sim:
-                self.foreign_messages += 1
-                self.get_logger().error(f"refused {source} data from {publisher or 'an unnamed node'}: only "
-                                        f"{self.sim} feeds the controller", throttle_duration_sec=1.0)
-                return
-            self._add(source, msg.header.stamp, readings_of(source, msg))
-        return on_sensor
+    def _held_at(self, step: int) -> None:
+        """The simulator holds at ``step`` (lockstep, waiting for the learner): the stream is not stale while the
+        announcements go on and name the step last observed."""
+        if step == self.last_step:
+            self.held_until = time.monotonic() + self.get_parameter("stale_timeout").value
 
     def _add(self, source: str, header_stamp, readings: dict) -> None:
         if not self.readers_matched:  # the simulator repeats an unanswered observation: nothing is lost
@@ -232,7 +250,7 @@ class Controller(LifecycleNode):
             state="active" if self.active else "inactive" if self.configured else "unconfigured",
             version=self.version, safety_stops=self.safety_stops, stopped=self.stopped,
             rejected_updates=self.rejected_updates, last_rejection=self.last_rejection,
-            foreign_messages=self.foreign_messages,
+            foreign_messages=self.refusals.total(FOREIGN), held=self._held(), refused=self.refusals.values(),
             data_age=None if self.last_step is None else time.monotonic() - self.last_data)
         self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
 
@@ -240,8 +258,11 @@ class Controller(LifecycleNode):
         idle = time.monotonic() - self.last_data
         if self.last_step is None or not self.active:
             return  # lockstep waits for the first observation; a command now would move the robot unasked
-        if idle > self.get_parameter("stale_timeout").value and not self.stopped:
+        if idle > self.get_parameter("stale_timeout").value and not self.stopped and not self._held():
             self._stop(self.last_step, f"no sensor data for {idle:.2f} s")
+
+    def _held(self) -> bool:
+        return time.monotonic() < self.held_until
 
 
 def main(args=None) -> int:

@@ -47,12 +47,15 @@ from .finish import finish_run
 from .health import learner_health
 from .learner_parameters import declare_learner_parameters, run_config
 from .learner_progress import LearnerProgress
+from .publisher_identity import IdentifiedSubscription
 from .ros_common import DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, diagnostic_array, spin_main
 from .step_buffers import StepBuffers
 from .theta_push import ThetaPush
-from .wire import time_to_step
+from .wire import decode_policy_update, decode_reward, decode_transition
+from .wire_guard import Refusals
 
 MAX_STALE_SEGMENTS = 3
+DRAIN_PERIOD_S = 0.01  # the hidden readers' fallback drain: the learner is off the control loop's critical path
 UPDATE_NICENESS = 10
 SERVICE_TYPES = {"reset": Trigger, "proceed": Trigger, "get_parameters": GetParameters,
                  "set_parameters": SetParameters}
@@ -72,6 +75,8 @@ class Learner(LifecycleNode):
         self.setup = task_setup(self.config, int(self.config["seed"]))
         self._load(store)
         self.dt_ns = WorldConfig.from_dict(task_world(self.config)).control_period_ns
+        self.controller, self.sim = f"/{value('controller_node')}", f"/{value('sim_node')}"
+        self.refusals = Refusals(self.get_logger().error)
         self.service_names = {name: f"/{value(node)}/{name}" for name, node in (
             ("reset", "sim_node"), ("proceed", "sim_node"), ("set_parameters", "controller_node"),
             ("get_parameters", "controller_node"))}
@@ -98,14 +103,16 @@ class Learner(LifecycleNode):
 
     # -- lifecycle --------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        b = self.buffers
-        self.wire = [
-            self.create_subscription(Float64MultiArray, "transitions", lambda m: b.add_transition(m.data), HISTORY_QOS),
-            self.create_subscription(Vector3Stamped, "reward", lambda m: b.add_reward(
-                time_to_step(m.header.stamp.sec, m.header.stamp.nanosec, self.dt_ns), m.vector.x, int(m.vector.y),
-                int(m.vector.z)), HISTORY_QOS),
-            self.create_subscription(Float64MultiArray, "policy_updates",
-                                     lambda m: self.progress.add_version(m.data), LATCHED_QOS)]
+        b, size = self.buffers, self.agent.theta.size
+        self.wire = [IdentifiedSubscription(self, msg_type, topic, qos, self.refusals.guarded(
+            topic, publisher, decode, use, "feeds the learner"), drain_period_s=DRAIN_PERIOD_S)
+            for msg_type, topic, qos, publisher, decode, use in (
+                (Float64MultiArray, "transitions", HISTORY_QOS, self.controller, lambda m: decode_transition(m.data),
+                 lambda t: b.add_transition(*t)),
+                (Vector3Stamped, "reward", HISTORY_QOS, self.sim, lambda m: decode_reward(m, self.dt_ns),
+                 lambda r: b.add_reward(*r)),
+                (Float64MultiArray, "policy_updates", LATCHED_QOS, self.controller,
+                 lambda m: decode_policy_update(m.data, size), lambda v: self.progress.add_version(*v)))]
         # Service calls are asynchronous and polled by the tick: the single-threaded executor never blocks.
         self.clients_ = {name: self.create_client(SERVICE_TYPES[name], service)
                          for name, service in self.service_names.items()}
@@ -116,7 +123,7 @@ class Learner(LifecycleNode):
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         for subscription in self.wire:
-            self.destroy_subscription(subscription)
+            subscription.destroy()
         for client in self.clients_.values():
             self.destroy_client(client)
         self.destroy_timer(self.ticker)
@@ -296,7 +303,7 @@ class Learner(LifecycleNode):
             phase=self.phase, iteration=p.iteration, iterations=self.config["iterations"], last_return=last,
             recovery="n/a" if last is None or not self._references.done() else recovery_text(last, self.references),
             guard="off" if guard is None else guard.status(), update_seconds=self.update_seconds,
-            rejected=self.rejected, stale_segments=self.stale)
+            rejected=self.rejected, stale_segments=self.stale, refused=self.refusals.values())
         self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
 
 

@@ -39,10 +39,11 @@ class LearnerProgress:
             self.next_segment = max(self.next_segment, max(self.batch) + 1)
         self.versions = store.load_versions()  # every policy version the controller announced: the audit's key
 
-    def add_version(self, data) -> None:
-        version = int(data[0])
+    def add_version(self, version: int, theta: np.ndarray) -> None:
+        """A version the controller announced (decoded, and from the controller: ``wire_guard``); the first
+        announcement of a version is its θ."""
         if version not in self.versions:
-            self.versions[version] = list(data[1:])
+            self.versions[version] = np.asarray(theta, float).tolist()
             self.store.save_versions(self.versions)
 
     @property

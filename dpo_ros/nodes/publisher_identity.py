@@ -26,6 +26,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.serialization import deserialize_message
 from rclpy.type_support import check_is_valid_msg_type
 
+from .wire_guard import Undecodable
+
 GID_SIZE = 16  # RMW_GID_STORAGE_SIZE in Jazzy
 RCL_RET_OK = 0
 UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # rmw's name for an endpoint whose node it has not heard of yet
@@ -71,9 +73,11 @@ def _libraries():
 
 class IdentifiedSubscription:
     """``callback(msg, publisher_node)`` for every message on ``topic``; ``publisher_node`` is the fully
-    qualified name of the node whose publisher sent it, or None while the graph does not name it yet."""
+    qualified name of the node whose publisher sent it, or None while the graph does not name it yet; ``msg`` is
+    an ``Undecodable`` for bytes that do not deserialize (``wire_guard.Refusals.guarded`` refuses it)."""
 
-    def __init__(self, node, msg_type, topic: str, qos, callback: Callable[[object, Optional[str]], None]) -> None:
+    def __init__(self, node, msg_type, topic: str, qos, callback: Callable[[object, Optional[str]], None],
+                 drain_period_s: float = DRAIN_PERIOD_S) -> None:
         self.node, self.msg_type, self.callback = node, msg_type, callback
         self.rcl, rcutils = _libraries()
         check_is_valid_msg_type(msg_type)  # also loads its type support, as create_subscription does
@@ -83,7 +87,6 @@ class IdentifiedSubscription:
                                 durability=qos.durability)
         self.handle = _rclpy.Subscription(node.handle, msg_type, topic, reader_qos.get_c_qos_profile())
         self.topic = self.handle.get_topic_name()
-        self.undecodable = 0  # messages that do not deserialize (truncated, foreign layout): dropped, counted
         self.names: dict[bytes, str] = {}
         self.waiting: list[tuple[float, object, bytes]] = []  # (deadline, msg, gid), in arrival order
         self.buffer = _Bytes()
@@ -93,7 +96,7 @@ class IdentifiedSubscription:
         self._fini = rcutils.rcutils_uint8_array_fini
         self.info = _MessageInfo()
         self.doorbell = node.create_subscription(msg_type, topic, lambda data: self._drain(), qos, raw=True)
-        self.timer = node.create_timer(DRAIN_PERIOD_S, self._drain)
+        self.timer = node.create_timer(drain_period_s, self._drain)
 
     def _drain(self) -> None:
         with self.handle:
@@ -103,9 +106,8 @@ class IdentifiedSubscription:
                 gid = bytes(self.info.publisher_gid.data)
                 try:
                     msg = deserialize_message(data, self.msg_type)
-                except Exception:  # noqa: BLE001 - rclpy raises a bare RuntimeError; the node must stay up
-                    self.undecodable += 1
-                    continue
+                except Exception as err:  # noqa: BLE001 - rclpy raises a bare RuntimeError; the node must stay up
+                    msg = Undecodable(f"does not deserialize as {self.msg_type.__name__}: {err}")
                 self.waiting.append((time.monotonic() + IDENTIFY_WITHIN_S, msg, gid))
         # In arrival order: a message whose publisher the graph does not name yet (a node that just started)
         # holds back the ones behind it until it is named or its deadline passes.

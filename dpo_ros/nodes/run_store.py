@@ -21,6 +21,7 @@ from typing import Optional
 
 import numpy as np
 
+VERSIONS_FILE = "policy_versions.json"
 EPISODE_KEYS = ("steps", "versions", "observations", "actions", "rewards", "next_observations", "alive")
 
 
@@ -44,6 +45,11 @@ def read_json(path: Path, default=None):
         return default
     with open(path) as fh:
         return json.load(fh)
+
+
+def read_versions(path: Path) -> dict[int, list]:
+    """A run's policy-version record (version -> θ); empty if there is none yet."""
+    return {int(k): v for k, v in read_json(path, {}).items()}
 
 
 class RunStore:
@@ -95,10 +101,14 @@ class RunStore:
         write_json(self.root / "thetas" / f"{iteration:04d}.json", record)
 
     def load_versions(self) -> dict[int, list]:
-        return {int(k): v for k, v in read_json(self.root / "policy_versions.json", {}).items()}
+        return read_versions(self.versions_path)
+
+    @property
+    def versions_path(self) -> Path:
+        return self.root / VERSIONS_FILE
 
     def save_versions(self, versions: dict[int, list]) -> None:
-        write_json(self.root / "policy_versions.json", {str(k): v for k, v in sorted(versions.items())})
+        write_json(self.versions_path, {str(k): v for k, v in sorted(versions.items())})
 
     # -- a run that goes on after a restart of the whole graph --------------
     def resume_point(self) -> dict:

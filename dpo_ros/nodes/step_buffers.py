@@ -11,7 +11,6 @@ from __future__ import annotations
 from typing import Optional
 
 from .episode_assembly import assemble
-from .wire import decode_transition
 
 
 class StepBuffers:
@@ -21,8 +20,7 @@ class StepBuffers:
         self.starts: dict[int, int] = {}  # episode or segment -> control step of its first observation
         self.fresh = True  # data arrived since the last look
 
-    def add_transition(self, data) -> None:
-        step, version, obs, action = decode_transition(data)
+    def add_transition(self, step: int, version: int, obs, action) -> None:
         self.transitions[step] = (version, obs, action)
         self.fresh = True
 

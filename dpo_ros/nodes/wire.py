@@ -12,6 +12,7 @@ Topics (all stamped with the sim time of the control step they describe):
 | ``cmd_vel`` | geometry_msgs/TwistStamped | twist.linear.x = forward, twist.angular.z = turn (actuator controls in [−1, 1]); header.stamp = the control step answered, header.frame_id = ``base_link``; the other four twist components are 0 |
 | ``transitions`` | std_msgs/Float64MultiArray | [step, policy version, 9 observations, 2 actions] of every policy action |
 | ``policy_updates`` | std_msgs/Float64MultiArray (latched) | [version, θ row-major] of every accepted θ |
+| ``sim_bridge/holding`` | std_msgs/Header | while the lockstep simulator holds for the learner, every 0.1 s: stamp = the step it holds at |
 
 A control step k has sim time k · dt; the step index is sent as a float64,
 which is exact for every index a run can reach (< 2⁵³). Standard messages only
@@ -81,12 +82,43 @@ def encode_transition(step: int, version: int, observation: np.ndarray, action: 
     return [float(step), float(version), *map(float, observation), *map(float, action)]
 
 
+def _count(value: float, what: str) -> int:
+    """A step, version or episode index sent as a float64: a whole number >= 0, else MalformedMessage."""
+    if not (np.isfinite(value) and value >= 0 and value == np.floor(value)):
+        raise MalformedMessage(f"{what} must be a whole number >= 0, got {value!r}")
+    return int(value)
+
+
+def _finite(values: np.ndarray, what: str) -> np.ndarray:
+    if not np.all(np.isfinite(values)):
+        raise MalformedMessage(f"{what} contains NaN or Inf at indices {np.flatnonzero(~np.isfinite(values)).tolist()}")
+    return values
+
+
 def decode_transition(data) -> tuple[int, int, np.ndarray, np.ndarray]:
+    """(step, version, observation, action) of a transition; anything else raises MalformedMessage."""
     values = np.asarray(list(data), dtype=np.float64)
     if values.shape != (TRANSITION_LENGTH,):
         raise MalformedMessage(f"transition must have {TRANSITION_LENGTH} values, got {len(values)}")
-    return int(values[0]), int(values[1]), values[2:2 + OBS_DIM], values[2 + OBS_DIM:]
+    _finite(values, "transition")
+    return (_count(values[0], "transition step"), _count(values[1], "transition version"), values[2:2 + OBS_DIM],
+            values[2 + OBS_DIM:])
+
+
+def decode_reward(msg, dt_ns: int) -> tuple[int, float, int, int]:
+    """(step, reward, episode, step in the episode) of a reward Vector3Stamped; else MalformedMessage."""
+    step = time_to_step(msg.header.stamp.sec, msg.header.stamp.nanosec, dt_ns)
+    reward = float(_finite(np.array([msg.vector.x]), "reward")[0])
+    return step, reward, _count(msg.vector.y, "reward episode"), _count(msg.vector.z, "reward step in episode")
 
 
 def encode_policy_update(version: int, theta: np.ndarray) -> list[float]:
     return [float(version), *map(float, np.asarray(theta).ravel())]
+
+
+def decode_policy_update(data, theta_size: int) -> tuple[int, np.ndarray]:
+    """(version, θ flat) of a policy announcement; anything else raises MalformedMessage."""
+    values = np.asarray(list(data), dtype=np.float64)
+    if values.shape != (1 + theta_size,):
+        raise MalformedMessage(f"policy update must have {1 + theta_size} values, got {len(values)}")
+    return _count(values[0], "policy version"), _finite(values[1:], "policy update θ")
