@@ -109,6 +109,7 @@ class Guard:
         self.held = 0  # batches held so far
         self.holds = 0  # holds since the last promotion
         self.rollbacks = 0
+        self.refused, self.last_refusal = 0, ""  # deployments the robot refused, and its latest reason
 
     def observe(self, theta: np.ndarray, returns: np.ndarray) -> Verdict:
         """The batch ``returns`` (per episode or segment) were collected by ``theta``."""
@@ -173,8 +174,18 @@ class Guard:
             why += f"; {self.rollbacks_in_a_row} rollbacks in a row: holding the anchor, updates paused"
         return Verdict("rollback", why, self.anchor_theta)
 
+    def deployment_refused(self, theta_in_force: np.ndarray, reason: str) -> None:
+        """The robot refused the last verdict's θ: a refused rollback leaves the anchor undeployed, so the next
+        batch (run by ``theta_in_force``) is not the anchor's own."""
+        self.refresh = self.holding = False
+        self.refused, self.last_refusal = self.refused + 1, reason
+
     def status(self) -> str:
         """One line for an operator (the learner's /diagnostics)."""
+        refused = f"; {self.refused} deployment(s) refused, last: {self.last_refusal}" if self.refused else ""
+        return self._state() + refused
+
+    def _state(self) -> str:
         if self.anchor_theta is None:
             return "no batch yet"
         anchor = f"anchor mean {self.anchor.mean:.3f} over {len(self.anchor.means)} batch(es)"
@@ -191,7 +202,7 @@ class Guard:
                 "anchor": asdict(self.anchor), "window": asdict(self.window), "refresh": self.refresh,
                 "rollbacks_in_a_row": self.rollbacks_in_a_row, "holding": self.holding, "held": self.held,
                 "holds": self.holds,
-                "rollbacks": self.rollbacks}
+                "rollbacks": self.rollbacks, "refused": self.refused, "last_refusal": self.last_refusal}
 
     def load_state_dict(self, state: dict) -> None:
         theta = state["anchor_theta"]
@@ -200,3 +211,5 @@ class Guard:
         self.refresh, self.holding = state["refresh"], state["holding"]
         self.rollbacks_in_a_row, self.rollbacks = state["rollbacks_in_a_row"], state["rollbacks"]
         self.held, self.holds = state["held"], state["holds"]
+        # Runs recorded before refusals were kept have none.
+        self.refused, self.last_refusal = state.get("refused", 0), state.get("last_refusal", "")

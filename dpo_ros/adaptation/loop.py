@@ -53,6 +53,12 @@ class AdaptationLoop:
                                           f"{report.predicted_before:.4f} for θ: not deployed", report)
         return Step(theta, "update", verdict.reason, report)
 
+    def deployment_refused(self, theta_in_force: np.ndarray, reason: str) -> None:
+        """The robot refused the θ of the last step (``reason``): ``theta_in_force`` ran, and runs on."""
+        self.dpo.theta = np.array(theta_in_force, dtype=float)
+        if self.guard is not None:
+            self.guard.deployment_refused(theta_in_force, reason)
+
 
 def step_records(iteration: int, step: Step) -> tuple[Optional[dict], Optional[dict]]:
     """(guard log entry or None, calibration entry or None) of one step, as runs record them.

@@ -198,8 +198,8 @@ class Learner(LifecycleNode):
             return
         start, record = found
         self.buffers.forget_before(start + self.segment_steps)  # the last step stays: it shows a hold
-        ran = sorted(set(record["versions"][record["versions"] >= 0].tolist()))
-        if ran != [p.version]:
+        ran = p.other_versions(record)
+        if ran is not None:
             self.stale += 1
             self.get_logger().error(f"segment from step {start} was run by policy version(s) {ran}, expected "
                                     f"{p.version}: not used, collecting another")
@@ -275,9 +275,10 @@ class Learner(LifecycleNode):
         changed = not np.array_equal(self.proposed, self.theta_before)
         p.record(self.rollout, step, self.theta_before, self.proposed, accepted, reason, self.update_seconds,
                  self.collected)
-        self.rejected = reason if changed and not accepted else None
+        self.rejected = f"{step.decision} refused: {reason}" if changed and not accepted else None
         if self.rejected:
-            self.get_logger().error(f"controller rejected θ of iteration {p.iteration - 1}: {reason}")
+            self.get_logger().error(f"controller rejected θ of iteration {p.iteration - 1} ({step.decision}): "
+                                    f"{reason}; θ in force stays, and the guard knows")
         if step.decision in ("rollback", "kept") or step.reason:
             self.get_logger().warn(f"iteration {p.iteration - 1}: {step.decision}: {step.reason}")
         note = "  (rejected)" if self.rejected else NOTES.get(step.decision, "" if accepted else "  (unchanged)")

@@ -46,6 +46,12 @@ class LearnerProgress:
             self.versions[version] = np.asarray(theta, float).tolist()
             self.store.save_versions(self.versions)
 
+    def other_versions(self, record: dict) -> Optional[list[int]]:
+        """The policy versions that ran a segment when they are not exactly the one in force, else None: such a
+        segment (a second learner's θ, or the old θ still running) is not this iteration's evidence."""
+        ran = sorted(set(record["versions"][record["versions"] >= 0].tolist()))
+        return None if ran == [self.version] else ran
+
     @property
     def done(self) -> bool:
         return self.iteration >= self.config["iterations"]
@@ -65,14 +71,17 @@ class LearnerProgress:
 
     def record(self, rollout: Rollout, step: Step, theta_before: np.ndarray, proposed: np.ndarray, accepted: bool,
                reason: str, update_seconds: float, sample_seconds: float) -> float:
-        """Close the iteration; a θ the controller did not take is undone in the learner too. Its mean return."""
+        """Close the iteration; a θ the controller did not take is undone in the learner and its guard too (the
+        robot runs on with ``theta_before``: a refused rollback leaves the anchor undeployed). Its mean return."""
+        refused = not accepted and not np.array_equal(proposed, theta_before)
         if accepted:
             self.version += 1
-        elif not np.array_equal(proposed, theta_before):
-            self.agent.dpo.theta = theta_before  # the controller keeps the old θ: so does the learner
+        elif refused:
+            self.agent.loop.deployment_refused(theta_before, reason)
         mean_return = float(np.mean(self.setup.returns(rollout)))
         self.store.save_theta_record(self.iteration, {
             "iteration": self.iteration, "theta": proposed.tolist(), "accepted": accepted, "reason": reason,
+            "refused": f"the controller refused this {step.decision}: {reason}" if refused else None,
             "version": self.version, "return": mean_return, "update_seconds": update_seconds,
             "decision": step.decision, "guard_reason": step.reason,
             "report": None if step.report is None else step.report.as_dict()})
