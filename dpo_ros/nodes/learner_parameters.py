@@ -14,22 +14,24 @@ BATCH_MODES = ("episodic", "continuous")
 
 
 def declare_learner_parameters(node, run_dir: str) -> None:
-    declare = node.declare_parameter
-    declare("run_dir", run_dir, ParameterDescriptor(description="run directory (required)"))
-    declare("seed", 0, ParameterDescriptor(description="world seed of the run (references, summary)"))
+    """Every learner parameter is read once, at start-up: read-only, so a change is refused, not ignored."""
+    def declare(name, value, description):
+        node.declare_parameter(name, value, ParameterDescriptor(read_only=True, description=description))
+
+    declare("run_dir", run_dir, "run directory (required)")
+    declare("seed", 0, "world seed of the run (references, summary)")
     # No defaults: a parameter the user did not set leaves the task config's value (and `set`) alone.
-    declare("iterations", Parameter.Type.INTEGER, ParameterDescriptor(description="default: the config's"))
-    declare("batch_mode", Parameter.Type.STRING, ParameterDescriptor(
-        description="episodic | continuous (default: the config's batch.mode)"))
-    declare("algo", "dpo", ParameterDescriptor(description=f"DPO preset: {' | '.join(DPO_VARIANTS)}"))
-    declare("set", [""], ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY,
-                                             description="section.key=value overrides of the task config"))
-    declare("sim_holds", False, ParameterDescriptor(
-        description="the simulator holds after every episode or segment until released (lockstep)"))
-    declare("sim_node", "sim_bridge")
-    declare("controller_node", "controller")
-    declare("settle_seconds", 1.0, ParameterDescriptor(
-        description="wall seconds to take in topic history before acting (after a restart)"))
+    declare("iterations", Parameter.Type.INTEGER, "default: the config's")
+    declare("batch_mode", Parameter.Type.STRING, "episodic | continuous (default: the config's batch.mode)")
+    declare("algo", "dpo", f"DPO preset: {' | '.join(DPO_VARIANTS)}")
+    node.declare_parameter("set", [""], ParameterDescriptor(
+        type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+        description="section.key=value overrides of the task config"))
+    declare("sim_holds", False, "the simulator holds after every episode or segment until released (lockstep)")
+    declare("sim_node", "sim_bridge", "the only node whose rewards the learner takes, and whose reset it calls")
+    declare("controller_node", "controller", "the only node whose transitions and policy updates the learner "
+                                             "takes, and whose θ it sets")
+    declare("settle_seconds", 1.0, "wall seconds to take in topic history before acting (after a restart)")
 
 
 def run_config(node) -> tuple[RunStore, dict]:
