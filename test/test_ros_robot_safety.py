@@ -5,14 +5,16 @@ import signal
 import subprocess
 import sys
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus as Status
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
 from dpo_ros.nodes.ros_common import HISTORY_QOS
+from dpo_ros.nodes.run_store import RunStore
 from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, start_active_controller, stop
-from test_ros_system import diagnostics_of
+from test_ros_system import diagnostics_of, get_theta, set_theta
 
 IDENTIFIED_READERS = 2  # the controller's hidden reader and its doorbell, per sensor topic
 
@@ -110,3 +112,25 @@ def test_a_simulator_with_a_negative_wait_timeout_does_not_start_and_says_why(tm
     done = subprocess.run([sys.executable, "-m", "sim_bridge.node", "--ros-args", "-p", "wait_timeout:=-1.0"],
                           env=ros_env(new_domain()), capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert done.returncode != 0 and "wait_timeout must be >= 0 s (0: wait forever), got -1.0" in done.stderr
+
+
+def test_a_restarted_controller_accepts_a_rollback_to_any_version_the_run_executed_and_nothing_else(tmp_path):
+    """bringup restarts a whole graph with the run's policy_versions.json: a rollback past max_theta_step to a
+    version executed before the restart passes; a θ as far away that the run never executed does not."""
+    from dpo_ros.experiments.setups import load_factory_theta
+
+    factory = load_factory_theta().ravel()
+    earlier, never = factory + 3.0, factory - 3.0
+    store = RunStore(tmp_path / "run")
+    store.save_versions({0: earlier.tolist(), 1: factory.tolist()})
+    domain = new_domain()
+    proc = start_active_controller({"max_theta_step": 0.5, "first_version": 1,
+                                    "executed_versions": str(store.versions_path)}, domain, tmp_path / "c.log")
+    try:
+        with probe_node(domain) as (node, spin_until):
+            refused = set_theta(node, spin_until, never).results[0]
+            assert not refused.successful and "exceeds max_theta_step 0.5" in refused.reason
+            assert set_theta(node, spin_until, earlier).results[0].successful
+            assert np.array_equal(get_theta(node, spin_until), earlier)
+    finally:
+        stop(proc)

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Callable, Optional
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.serialization import deserialize_message
@@ -96,7 +97,9 @@ class IdentifiedSubscription:
         self._fini = rcutils.rcutils_uint8_array_fini
         self.info = _MessageInfo()
         self.doorbell = node.create_subscription(msg_type, topic, lambda data: self._drain(), qos, raw=True)
-        self.timer = node.create_timer(drain_period_s, self._drain)
+        # On the steady clock: a node with use_sim_time would otherwise drain only when /clock moves, and a
+        # lockstep simulator holding for the learner moves no clock (the learner missed a segment's last message).
+        self.timer = node.create_timer(drain_period_s, self._drain, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _drain(self) -> None:
         with self.handle:
