@@ -13,6 +13,8 @@ batch is the first unbroken window of the new version. Inactive (paused):
 no batch is counted and nothing is pushed — the robot goes on under the θ in
 force and the learner keeps releasing the simulator; an update already
 computed waits for reactivation. ``/diagnostics`` at 1 Hz (``health``).
+It takes ``transitions`` and ``policy_updates`` from ``controller_node`` only
+and ``reward`` from ``sim_node`` only, decoded or refused (``wire_guard``).
 
 Everything is persisted as it happens (``learner_progress``); a restarted
 learner resumes from its run directory, sent what it missed by the
