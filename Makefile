@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup test demo bench mutation clean
+.PHONY: setup test test-stress demo bench mutation clean
 
 setup: $(STAMP)
 
@@ -18,6 +18,16 @@ $(STAMP): requirements.txt requirements-test.txt requirements-ros.txt requiremen
 
 test: setup
 	$(PY) -m pytest -q test
+
+STRESS_RUNS ?= 5
+STRESS_HOGS ?= 2
+# Test files to repeat (default: the ROS ones, tools/stress_ros_tests.py ROS_TEST_FILES).
+STRESS_FILES ?=
+
+# The ROS tests STRESS_RUNS times in a row beside STRESS_HOGS busy-loop processes, with each test's failure
+# count (docs/testing.md); run it inside `unshare -n`, like `make test`.
+test-stress: setup
+	$(PY) tools/stress_ros_tests.py --runs $(STRESS_RUNS) --hogs $(STRESS_HOGS) $(STRESS_FILES)
 
 DEMO_DIR ?= runs/demo-$(shell date +%Y%m%d-%H%M%S)
 

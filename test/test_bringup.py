@@ -7,7 +7,7 @@ import pytest
 import sim_bridge.world
 from dpo_ros.bringup import build_config, main, node_commands, parse_args
 from dpo_ros.experiments.config import ConfigError, resolve_config, resolve_with_options
-from ros_harness import new_domain, start, stop
+from ros_harness import PATIENCE_S, new_domain, start, stop
 from sim_bridge.world import WORLD_KEYS, WorldConfig
 
 
@@ -71,7 +71,7 @@ def learner_config(tmp_path, params):
     proc = start("dpo_ros.nodes.learner", {"run_dir": str(run_dir), "settle_seconds": 60.0, **params},
                  new_domain(), log)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + PATIENCE_S
         while not (run_dir / "config.json").exists() and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
     finally:

@@ -1,4 +1,5 @@
 """The three nodes end to end, launch-less: each test on its own ROS domain, nodes as processes."""
+import contextlib
 import json
 import os
 import signal
@@ -16,7 +17,7 @@ from sensor_msgs.msg import Imu, MagneticField
 from std_msgs.msg import Float64MultiArray
 
 from dpo_ros.bench.learner_speed import replay_offline
-from dpo_ros.bringup import MANAGED, node_commands
+from dpo_ros.bringup import IDENTIFIED_READERS, MANAGED, node_commands
 from dpo_ros.core import LinearPolicy
 from dpo_ros.experiments.config import resolve_config
 from dpo_ros.experiments.runner import run_seed
@@ -25,12 +26,12 @@ from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS
 from dpo_ros.lifecycle_manager import bring_up
 from dpo_ros.nodes.run_store import RunStore
 from dpo_ros.ros_client import session
+from sim_bridge.node import REPUBLISH_S
 from dpo_ros.nodes.wire import decode_command, fill_command
-from ros_harness import (ROOT, call, new_domain, probe_node, read_to_first_iteration, ros_env, start,
-                         start_active_controller, stop)
+from ros_harness import (PATIENCE_S, ROOT, Diagnostics, call, child, children_of, new_domain, probe_node,
+                         read_to_first_iteration, ros_env, start, start_active_controller, stop)
 
 DT_NS = 20_000_000
-LOADED_S = 30.0  # service answers on a machine shared with other jobs (seen: > 10 s under load 10+)
 SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1"]
 
 
@@ -216,7 +217,7 @@ def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
             procs[name] = subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
             if name in MANAGED:
                 with session(domain, "test_lifecycle_manager") as manager:
-                    bring_up(manager, [f"/{name}"], timeout=30.0)
+                    bring_up(manager, [f"/{name}"], timeout=PATIENCE_S)
         # Kill the learner in the middle of the second batch: one of its episodes stored, one not yet.
         deadline = time.monotonic() + 120
         while not list((out / "batches" / "0001").glob("episode_*.npz")):
@@ -227,7 +228,7 @@ def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
         procs["learner"] = subprocess.Popen(commands["learner"], env=env, stdout=logs["learner"],
                                             stderr=subprocess.STDOUT)
         with session(domain, "test_lifecycle_manager") as manager:
-            bring_up(manager, ["/learner"], timeout=30.0)
+            bring_up(manager, ["/learner"], timeout=PATIENCE_S)
         assert procs["learner"].wait(180) == 0
     finally:
         stop(*procs.values())
@@ -301,12 +302,23 @@ def sensor_rig(node, spin_until):
     return pubs, transitions
 
 
-def acted_with(node, spin_until, pubs, transitions, step):
+def acted_with(node, spin_until, pubs, transitions, step, answered=lambda: True):
     """(policy version, action) of the controller's answer to a synthetic observation at ``step``."""
-    obs = publish_sensors(node, pubs, step)
-    assert spin_until(lambda: step in transitions)
+    obs = observe(node, spin_until, pubs, step, lambda: step in transitions and answered())
     record = transitions[step]
     return int(record[1]), np.asarray(record[-2:]), obs
+
+
+def observe(node, spin_until, pubs, step, answered, gyro_z=0.1):
+    """Publish the observation of ``step`` until ``answered()``, as the simulator repeats an unanswered one: a
+    command goes to nobody while the controller's cmd_vel writer has not matched the probe's reader yet, and
+    the controller refuses data from a publisher its graph cannot name yet. Returns the observation."""
+    deadline = time.monotonic() + PATIENCE_S
+    while True:
+        obs = publish_sensors(node, pubs, step, gyro_z)
+        if spin_until(answered, REPUBLISH_S):
+            return obs
+        assert time.monotonic() < deadline, f"no answer to the observation of step {step}"
 
 
 def test_rejected_atomic_request_changes_nothing_in_either_order(controller):
@@ -386,11 +398,9 @@ def test_controller_stops_on_nan_sensor_data_and_resumes(controller):
         node.create_subscription(TwistStamped, "cmd_vel", lambda m: commands.setdefault(
             decode_command(m, DT_NS)[0], decode_command(m, DT_NS)[1]), STREAM_QOS)
         pubs, transitions = sensor_rig(node, spin_until)
-        publish_sensors(node, pubs, 5, gyro_z=float("nan"))
-        assert spin_until(lambda: 5 in commands)
+        observe(node, spin_until, pubs, 5, lambda: 5 in commands, gyro_z=float("nan"))
         assert list(commands[5]) == [0.0, 0.0]
-        obs = publish_sensors(node, pubs, 6)
-        assert spin_until(lambda: 6 in commands and 6 in transitions)
+        obs = observe(node, spin_until, pubs, 6, lambda: 6 in commands and 6 in transitions)
         expected = LinearPolicy(9, [-1, -1], [1, 1]).act(load_factory_theta(), obs[None])[0]
         np.testing.assert_array_equal(commands[6], expected)
         assert 5 not in transitions  # a safety stop is not a policy action
@@ -398,20 +408,6 @@ def test_controller_stops_on_nan_sensor_data_and_resumes(controller):
 
 def command(step, forward, turn):
     return fill_command(TwistStamped(), step, [forward, turn], DT_NS)
-
-
-def diagnostics_of(node, spin_until, name, predicate, timeout=20.0):
-    """The first /diagnostics status of ``name`` that satisfies ``predicate`` (None if none in time)."""
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    from dpo_ros.nodes.ros_common import DIAGNOSTICS_QOS
-
-    found = []
-    sub = node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: found.extend(
-        s for s in m.status if s.name == name and predicate(s)), DIAGNOSTICS_QOS)
-    spin_until(lambda: found, timeout)
-    node.destroy_subscription(sub)
-    return found[0] if found else None
 
 
 def test_controller_diagnostics_warn_on_a_rejected_theta_and_error_on_stale_data(tmp_path):
@@ -422,15 +418,16 @@ def test_controller_diagnostics_warn_on_a_rejected_theta_and_error_on_stale_data
                                    tmp_path / "c.log")
     try:
         with probe_node(domain) as (node, spin_until):
-            ok = diagnostics_of(node, spin_until, "controller", lambda s: True)
+            diagnostics = Diagnostics(node)  # one subscription for the whole test: matched once, nothing missed
+            ok = diagnostics.first(spin_until, "controller")
             assert ok.level == Status.OK and "waiting for the first observation" in ok.message
             assert not set_theta(node, spin_until, load_factory_theta().ravel() + 0.6).results[0].successful
-            warn = diagnostics_of(node, spin_until, "controller", lambda s: s.level == Status.WARN)
+            warn = diagnostics.first(spin_until, "controller", lambda s: s.level == Status.WARN)
             assert "last θ update rejected: theta step 0.6 exceeds max_theta_step 0.5" in warn.message
             assert {v.key: v.value for v in warn.values}["rejected updates"] == "1"
             pubs, transitions = sensor_rig(node, spin_until)
-            publish_sensors(node, pubs, 1)  # one observation, then nothing: stale after 0.5 s
-            error = diagnostics_of(node, spin_until, "controller", lambda s: s.level == Status.ERROR)
+            observe(node, spin_until, pubs, 1, lambda: 1 in transitions)  # one observation, then nothing: stale
+            error = diagnostics.first(spin_until, "controller", lambda s: s.level == Status.ERROR)
             assert "safety stop: commanding zero" in error.message
             assert {v.key: v.value for v in error.values}["safety stops"] == "1"
     finally:
@@ -438,20 +435,16 @@ def test_controller_diagnostics_warn_on_a_rejected_theta_and_error_on_stale_data
 
 
 def test_sim_that_waits_too_long_says_for_what_and_exits(tmp_path):
-    from diagnostic_msgs.msg import DiagnosticStatus as Status
-
-    domain, log = new_domain(), tmp_path / "sim.log"
-    proc = None
+    # The simulator lives about two seconds here: what it says last is read from its log and exit code, which
+    # no discovery delay can lose (its ERROR on /diagnostics: test_bringup_exits_non_zero_with_what_...).
+    log = tmp_path / "sim.log"
+    proc = start("sim_bridge.node", {"mode": "lockstep", "wait_timeout": 1.0}, new_domain(), log)
     try:
-        with probe_node(domain) as (node, spin_until):  # listening before the sim starts: it ends 1 s later
-            proc = start("sim_bridge.node", {"mode": "lockstep", "wait_timeout": 1.0}, domain, log)
-            error = diagnostics_of(node, spin_until, "sim_bridge", lambda s: s.level == Status.ERROR)
-            assert "stalled: waited" in error.message and "command of step 0 on cmd_vel from /controller" in error.message
-        assert proc.wait(20) == 3
+        assert proc.wait(PATIENCE_S) == 3
     finally:
-        if proc is not None:
-            stop(proc)
-    assert "[FATAL]" in log.read_text() and "for the command of step 0 on cmd_vel from /controller" in log.read_text()
+        stop(proc)
+    (fatal,) = [line for line in log.read_text().splitlines() if "[FATAL]" in line]
+    assert "stalled: waited" in fatal and "for the command of step 0 on cmd_vel from /controller" in fatal
 
 
 def test_controller_lifecycle_holds_when_inactive_and_drives_when_active(tmp_path):
@@ -463,28 +456,27 @@ def test_controller_lifecycle_holds_when_inactive_and_drives_when_active(tmp_pat
     proc = start("dpo_ros.nodes.controller", {"sim_node": "test_probe"}, domain, tmp_path / "controller.log")
     try:
         with session(domain, "test_probe") as probe:
-            node, spin_until = probe.node, probe.spin_until
-            assert get_state(probe, "/controller", timeout=30.0) == "unconfigured"
-            change_state(probe, "/controller", Transition.TRANSITION_CONFIGURE, LOADED_S)
-            assert get_state(probe, "/controller", LOADED_S) == "inactive"
+            node = probe.node
+            spin_until = lambda predicate, timeout=PATIENCE_S: probe.spin_until(predicate, timeout)  # noqa: E731
+            assert get_state(probe, "/controller", PATIENCE_S) == "unconfigured"
+            change_state(probe, "/controller", Transition.TRANSITION_CONFIGURE, PATIENCE_S)
+            assert get_state(probe, "/controller", PATIENCE_S) == "inactive"
             commands = {}
             node.create_subscription(TwistStamped, "cmd_vel", lambda m: commands.__setitem__(
                 *decode_command(m, DT_NS)), STREAM_QOS)
             pubs, transitions = sensor_rig(node, spin_until)
-            publish_sensors(node, pubs, 1)
-            assert spin_until(lambda: 1 in commands)
+            observe(node, spin_until, pubs, 1, lambda: 1 in commands)
             assert commands[1].tolist() == [0.0, 0.0] and not transitions  # hold: zero, not a policy action
-            change_state(probe, "/controller", Transition.TRANSITION_ACTIVATE, LOADED_S)
-            assert get_state(probe, "/controller", LOADED_S) == "active"
-            version, action, obs = acted_with(node, spin_until, pubs, transitions, 2)
+            change_state(probe, "/controller", Transition.TRANSITION_ACTIVATE, PATIENCE_S)
+            assert get_state(probe, "/controller", PATIENCE_S) == "active"
+            version, action, obs = acted_with(node, spin_until, pubs, transitions, 2, lambda: 2 in commands)
             expected = LinearPolicy(9, [-1, -1], [1, 1]).act(load_factory_theta(), obs[None])[0]
             assert version == 0 and np.array_equal(action, expected) and np.array_equal(commands[2], expected)
-            change_state(probe, "/controller", Transition.TRANSITION_DEACTIVATE, LOADED_S)
-            publish_sensors(node, pubs, 3)
-            assert spin_until(lambda: 3 in commands)
+            change_state(probe, "/controller", Transition.TRANSITION_DEACTIVATE, PATIENCE_S)
+            observe(node, spin_until, pubs, 3, lambda: 3 in commands)
             assert commands[3].tolist() == [0.0, 0.0] and 3 not in transitions
-            bring_down(probe, ["/controller"], LOADED_S)
-        assert proc.wait(20) == 0  # finalized: the process ends by itself, cleanly
+            bring_down(probe, ["/controller"], PATIENCE_S)
+        assert proc.wait(PATIENCE_S) == 0  # finalized: the process ends by itself, cleanly
     finally:
         stop(proc)
 
@@ -545,19 +537,6 @@ def test_compass_fault_can_be_injected_at_run_time(tmp_path):
     assert compass[1] == tuple(world.sensor_readings()["compass"])  # the same fault, bit for bit
 
 
-def children_of(pid):
-    """Process ids whose parent is ``pid`` (from /proc)."""
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            found.append(int(stat.parent.name))
-    return found
-
-
 def alive(pid):
     try:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
@@ -577,7 +556,7 @@ def test_bringup_killed_with_sigkill_leaves_no_node_behind(tmp_path):
         assert len(nodes) >= 3, nodes
         bringup.kill()
         bringup.wait()
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + PATIENCE_S
         while time.monotonic() < deadline and any(alive(pid) for pid in nodes):
             time.sleep(0.2)
         assert not [pid for pid in nodes if alive(pid)]
@@ -618,45 +597,87 @@ def test_a_run_whose_whole_graph_was_killed_goes_on_when_bringup_is_started_agai
     assert len(thetas) == 6 and thetas[:3] == offline_run(2)[0]  # the part before the kill is the offline run's
 
 
-def test_bringup_refuses_a_domain_with_nodes_of_the_same_names(tmp_path):
+def test_bringup_refuses_a_domain_with_nodes_of_the_same_names(tmp_path, capsys, monkeypatch):
+    from dpo_ros import bringup
+    from dpo_ros.ros_client import Session
+
+    # bringup looks for DISCOVERY_S seconds; on a busy machine it can take longer to hear of a node that is
+    # there. In-process, bringup's look lasts until it has heard of the squatter (the refusal under test).
+    looked = Session.node_names
+
+    def until_heard_of_the_squatter(self, settle):
+        deadline = time.monotonic() + PATIENCE_S
+        while True:
+            names = looked(self, 0.1)
+            if "/controller" in names or time.monotonic() > deadline:
+                return names
+
+    monkeypatch.setattr(Session, "node_names", until_heard_of_the_squatter)
     domain = new_domain()
     squatter = start("dpo_ros.nodes.controller", {}, domain, tmp_path / "other.log")
     try:
-        args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "1", "--out",
-                str(tmp_path / "run"), "--domain-id", str(domain)]
-        done = subprocess.run(args, capture_output=True, text=True, timeout=120, cwd=ROOT)
-        assert done.returncode == 2 and "already has nodes named /controller" in done.stderr, done.stderr
+        code = bringup.main(["robot-adaptation", "--iterations", "1", "--out", str(tmp_path / "run"),
+                             "--domain-id", str(domain)])
+        err = capsys.readouterr().err
+        assert code == 2 and "already has nodes named /controller" in err, err
         assert squatter.poll() is None  # the other run's node is left alone
     finally:
         stop(squatter)
 
 
 def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
-    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "50", "--out",
-            str(tmp_path / "run"), "--domain-id", str(new_domain()), "--wait-timeout", "5",
+    from diagnostic_msgs.msg import DiagnosticStatus as Status
+
+    domain = new_domain()
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "1000", "--out",
+            str(tmp_path / "run"), "--domain-id", str(domain), "--wait-timeout", "5",
             *[a for s in SMALL for a in ("--set", s)]]
     bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    learner = None
     try:
         read_to_first_iteration(bringup)
-        (learner,) = [pid for pid in children_of(bringup.pid)
-                      if b"dpo_ros.nodes.learner" in Path(f"/proc/{pid}/cmdline").read_bytes()]
-        os.kill(learner, signal.SIGSTOP)  # a learner that never asks for the next episode
-        out, err = bringup.communicate(timeout=120)
+        learner, sim = child(bringup.pid, "dpo_ros.nodes.learner"), child(bringup.pid, "sim_bridge.node")
+        with probe_node(domain) as (node, spin_until):
+            diagnostics = Diagnostics(node)
+            diagnostics.first(spin_until, "sim_bridge")  # matched: whatever the simulator reports now arrives
+            os.kill(learner, signal.SIGSTOP)  # a learner that never asks for the next episode
+            error = diagnostics.first(spin_until, "sim_bridge", lambda s: s.level == Status.ERROR)
+            assert spin_until(lambda: not alive(sim))
+        os.kill(learner, signal.SIGCONT)  # the simulator is gone: bringup takes the learner down without waiting
+        out, err = bringup.communicate(timeout=PATIENCE_S)
     finally:
+        if learner is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(learner, signal.SIGCONT)
         bringup.kill()
     assert bringup.returncode == 3, err
     assert "sim_bridge exited with 3" in err and "for ~/reset or ~/proceed (from the learner) at the end of episode" in err
+    assert error.message.startswith("stalled: waited") and "for ~/reset or ~/proceed (from the learner)" in error.message
 
 
 def run_bringup_beside(args, probe_domain, act, timeout=240):
-    """Run bringup while ``act(node)`` (called every probe spin) plays another node on its domain."""
+    """Run bringup while another node plays on its domain: ``act(node)`` returns (step, ready); step() is called
+    every probe spin. The other node exists before bringup starts any node, and once the first iteration is
+    done the world is held (the learner stopped, so the simulator waits at the end of the episode) until
+    ready(), i.e. until the other node's endpoints are matched: the rest of the run happens with it in place,
+    however long discovery takes (the run's --wait-timeout must be 0). A stopped process takes no part in
+    discovery, so the learner, which none of the other node's topics need, is the one held."""
     bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    learner = None
     try:
         with probe_node(probe_domain, "intruder") as (node, spin_until):
-            step = act(node)
+            step, ready = act(node)
+            lines = read_to_first_iteration(bringup)
+            learner = child(bringup.pid, "dpo_ros.nodes.learner")
+            os.kill(learner, signal.SIGSTOP)
+            assert spin_until(lambda: (step() or ready()) or bringup.poll() is not None), "never matched"
+            os.kill(learner, signal.SIGCONT)
             spin_until(lambda: step() or bringup.poll() is not None, timeout)
-        output = bringup.communicate(timeout=60)[0]
+        output = "".join(lines) + bringup.communicate(timeout=60)[0]
     finally:
+        if learner is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(learner, signal.SIGCONT)
         bringup.kill()
     return bringup.returncode, output
 
@@ -668,19 +689,21 @@ def test_a_foreign_cmd_vel_publisher_is_refused_counted_and_reported_while_the_r
 
     out, domain = tmp_path / "run", new_domain()
     args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
-            "--domain-id", str(domain), *[a for s in SMALL for a in ("--set", s)]]
+            "--domain-id", str(domain), "--wait-timeout", "0", *[a for s in SMALL for a in ("--set", s)]]
     reported = []
 
     def attack(node):
         cmd = node.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
         # answer every observation first, with full throttle: executed even once, θ or the audit would differ
-        node.create_subscription(Vector3Stamped, "goal_compass", lambda m: cmd.publish(
+        heard = []
+        node.create_subscription(Vector3Stamped, "goal_compass", lambda m: heard.append(cmd.publish(
             fill_command(TwistStamped(), (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) // DT_NS,
-                         [1.0, 1.0], DT_NS)), STREAM_QOS)
+                         [1.0, 1.0], DT_NS))), STREAM_QOS)
         node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: reported.extend(
             s for s in m.status if s.name == "sim_bridge" and "other than the controller" in s.message),
             DIAGNOSTICS_QOS)
-        return lambda: False
+        # an observation heard; the simulator's cmd_vel readers (publisher identity) and the recorder's matched
+        return lambda: False, lambda: heard and cmd.get_subscription_count() >= IDENTIFIED_READERS + 1
 
     code, output = run_bringup_beside(args, domain, attack)
     assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
@@ -700,7 +723,7 @@ def test_fuzzed_topics_leave_every_node_up_and_nothing_wrong_recorded(tmp_path):
 
     out, domain = tmp_path / "run", new_domain()
     args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "3", "--out", str(out),
-            "--domain-id", str(domain), *[a for s in SMALL for a in ("--set", s)]]
+            "--domain-id", str(domain), "--wait-timeout", "0", *[a for s in SMALL for a in ("--set", s)]]
     sent = {"n": 0}
 
     def fuzz(node):
@@ -740,7 +763,9 @@ def test_fuzzed_topics_leave_every_node_up_and_nothing_wrong_recorded(tmp_path):
                     for _ in range(300):  # a burst: 3,300 messages at one stamp
                         barrage(real, 0.25)
             return False
-        return step
+        # every garbage stream reaches all its readers: the controller's (or simulator's) two and the recorder's
+        return step, lambda: sent["n"] and all(p.get_subscription_count() >= IDENTIFIED_READERS + 1
+                                               for p in pubs.values())
 
     code, output = run_bringup_beside(args, domain, fuzz)
     assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]

@@ -28,6 +28,9 @@ import time
 
 REJECT_REASON = "gains must be 3 finite non-negative values"
 LATCHED_DATA = [42.0, 7.0]
+# How long what must happen may take (discovery on a busy machine takes seconds); only a failure waits this long.
+PATIENCE_S = 60.0
+RESEND_S = 2.0  # a request (all of them here are idempotent) unanswered this long is sent again
 
 
 def _apply_env(env_json: str) -> None:
@@ -165,10 +168,16 @@ def run_client(env_json: str, domain_id: int, expect_isolated: bool) -> int:
             ex.spin_once(timeout_sec=0.05)
         return pred()
 
-    def call(cli, req, timeout=5.0):
-        fut = cli.call_async(req)
-        ex.spin_until_future_complete(fut, timeout_sec=timeout)
-        return fut.result() if fut.done() else None
+    def call(cli, req, timeout=PATIENCE_S):
+        # A server drops a response while its response writer has not matched this client's reader (rmw_fastrtps
+        # waits 100 ms for that): every request here may be sent twice, so it is resent until answered.
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            fut = cli.call_async(req)
+            if spin_until(fut.done, min(RESEND_S, end - time.monotonic())):
+                return fut.result()
+            cli.remove_pending_request(fut)
+        return None
 
     trigger = node.create_client(Trigger, "/trigger")
     if expect_isolated:
@@ -183,7 +192,7 @@ def run_client(env_json: str, domain_id: int, expect_isolated: bool) -> int:
         return 0 if ok else 1
 
     t0 = time.monotonic()
-    check("discover_trigger_service", trigger.wait_for_service(timeout_sec=15.0))
+    check("discover_trigger_service", trigger.wait_for_service(timeout_sec=PATIENCE_S))
     results["discovery_s"] = round(time.monotonic() - t0, 3)
 
     # ---- late transient-local subscriber (server published at startup, before we existed)
@@ -194,7 +203,7 @@ def run_client(env_json: str, domain_id: int, expect_isolated: bool) -> int:
                              lambda m: got_latched.append(list(m.data)), latched_qos)
     node.create_subscription(Float64MultiArray, "/latched",
                              lambda m: got_volatile.append(list(m.data)), 10)
-    check("latched_late_subscriber", spin_until(lambda: got_latched, 5.0), got_latched)
+    check("latched_late_subscriber", spin_until(lambda: got_latched, PATIENCE_S), got_latched)
     check("volatile_late_subscriber_gets_nothing", not got_volatile, got_volatile)
 
     # ---- pub/sub echo through the other process
@@ -229,14 +238,13 @@ def run_client(env_json: str, domain_id: int, expect_isolated: bool) -> int:
         pub = node.create_publisher(typ, f"/a2b/{name}", 10)
         node.create_subscription(typ, f"/b2a/{name}", inbox.append, 10)
         matched = spin_until(lambda: pub.get_subscription_count() > 0
-                             and node.count_publishers(f"/b2a/{name}") > 0, 10.0)
+                             and node.count_publishers(f"/b2a/{name}") > 0, PATIENCE_S)
         sent = mk(7)
         received = False
-        for _ in range(10):  # resend in case the echo path matched slightly later
+        end = time.monotonic() + PATIENCE_S
+        while not received and time.monotonic() < end:  # resent: the echo's writer may match our reader later
             pub.publish(sent)
-            if spin_until(lambda: inbox, 1.0):
-                received = True
-                break
+            received = spin_until(lambda: inbox, 1.0)
         check(f"echo_{typ.__module__.split('.')[0]}/{typ.__name__}",
               matched and received and inbox[0] == sent)
 
@@ -251,7 +259,7 @@ def run_client(env_json: str, domain_id: int, expect_isolated: bool) -> int:
                               "/smoke_server/set_parameters_atomically")
     getp = node.create_client(GetParameters, "/smoke_server/get_parameters")
     for c in (setp, seta, getp):
-        c.wait_for_service(timeout_sec=5.0)
+        c.wait_for_service(timeout_sec=PATIENCE_S)
 
     def p(name, value):
         return Parameter(name, value=value).to_parameter_msg()
@@ -288,27 +296,28 @@ def run_client(env_json: str, domain_id: int, expect_isolated: bool) -> int:
 
     # ---- use_sim_time driven by our /clock publisher
     report = node.create_client(Trigger, "/report_time")
-    report.wait_for_service(timeout_sec=5.0)
+    report.wait_for_service(timeout_sec=PATIENCE_S)
     clock_pub = node.create_publisher(Clock, "/clock", 10)
-    spin_until(lambda: clock_pub.get_subscription_count() > 0, 5.0)
+    spin_until(lambda: clock_pub.get_subscription_count() > 0, PATIENCE_S)
 
     def server_state():
         return json.loads(call(report, Trigger.Request()).message)
 
-    state = None
-    for _ in range(50):
-        clock_pub.publish(Clock(clock=Time(sec=100)))
-        spin_until(lambda: False, 0.05)
-        state = server_state()
-        if state["now_ns"] == 100 * 10**9:
-            break
+    def clock_reaches(t_ns):
+        """Publish /clock = t_ns until the server's clock reads it: one step at a time, none coalesced."""
+        end = time.monotonic() + PATIENCE_S
+        while True:
+            clock_pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
+            spin_until(lambda: False, 0.05)
+            state = server_state()
+            if state["now_ns"] == t_ns or time.monotonic() > end:
+                return state
+
+    state = clock_reaches(100 * 10**9)
     check("sim_time_follows_clock", state["now_ns"] == 100 * 10**9, state)
     ticks0 = state["ticks"]
     for k in range(1, 21):  # 100.0 s -> 105.0 s in 0.25 s sim steps
-        clock_pub.publish(Clock(clock=Time(sec=100 + k // 4, nanosec=(k % 4) * 250_000_000)))
-        spin_until(lambda: False, 0.05)
-    spin_until(lambda: False, 0.3)
-    state = server_state()
+        state = clock_reaches(100 * 10**9 + k * 250_000_000)
     check("sim_time_after_steps", state["now_ns"] == 105 * 10**9, state["now_ns"])
     # a 1 s timer on a sim-time node fires per simulated second, not wall second
     check("sim_time_timer_ticks", 4 <= state["ticks"] - ticks0 <= 6, state["ticks"] - ticks0)
@@ -330,7 +339,7 @@ def _spawn(role, *args, env=None):
                             env=env)
 
 
-def _wait_ready(proc, timeout=20.0):
+def _wait_ready(proc, timeout=PATIENCE_S):
     end = time.monotonic() + timeout
     line = ""
     while time.monotonic() < end:
