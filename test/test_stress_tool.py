@@ -4,8 +4,6 @@ import re
 import subprocess
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 spec = importlib.util.spec_from_file_location("stress_ros_tests", ROOT / "tools" / "stress_ros_tests.py")
 stress = importlib.util.module_from_spec(spec)
@@ -41,7 +39,7 @@ def test_a_run_with_a_failing_test_reports_it_and_exits_non_zero(tmp_path, capsy
     assert code == 1 and re.search(r"test_sample.py::test_bad +1/1", out) and re.search(r"test_sample.py::test_ok +0/1", out)
 
 
-def test_the_hogs_are_killed_when_a_run_is_interrupted(tmp_path, monkeypatch):
+def test_the_hogs_are_killed_when_a_run_is_interrupted(tmp_path, monkeypatch, capsys):
     started = []
     real_start = stress.start_hogs
     monkeypatch.setattr(stress, "start_hogs", lambda n, s: started.extend(real_start(n, s)) or started)
@@ -50,6 +48,6 @@ def test_the_hogs_are_killed_when_a_run_is_interrupted(tmp_path, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(subprocess, "call", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        stress.main(["--runs", "1", "--hogs", "2", "--out", str(tmp_path)])
+    assert stress.main(["--runs", "1", "--hogs", "2", "--out", str(tmp_path)]) == 130
     assert len(started) == 2 and all(hog.poll() is not None for hog in started)
+    assert "interrupted: the report counts the 0 run(s) that completed" in capsys.readouterr().out

@@ -7,6 +7,7 @@ A flaky test is one that fails only now and then, usually when the machine is bu
 process start takes longer than the test allowed for. The hogs make the machine busy on purpose: each is a
 busy-loop process that ends by itself after ``--hog-seconds`` and is killed when the script ends, however it
 ends (a failed run, Ctrl-C, SIGTERM; a SIGKILLed script takes them along through the parent-death signal).
+Interrupted, it still reports the runs that completed.
 
 Each run is one pytest process writing junit-xml into ``--out``; the report lists every test with its failures
 (failed or errored runs) out of the runs it took part in, and the script exits 1 if any test failed once.
@@ -98,9 +99,10 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     out, files = Path(args.out).resolve(), [str(Path(f).resolve()) for f in args.files]
     out.mkdir(parents=True, exist_ok=True)
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # through the finally below: the hogs die too
+    # SIGTERM like Ctrl-C: the hogs die, the completed runs are reported
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
     hogs = start_hogs(args.hogs, args.hog_seconds)
-    runs, seconds = [], []
+    runs, seconds, interrupted = [], [], False
     try:
         for run in range(1, args.runs + 1):
             junit, log = out / f"run{run}.xml", out / f"run{run}.log"
@@ -117,11 +119,15 @@ def main(argv=None) -> int:
             failed = sorted(test for test, outcome in runs[-1].items() if outcome == "failed")
             print(f"run {run}/{args.runs}: exit {code}, {seconds[-1]:.0f} s, {len(failed)} failed"
                   + "".join(f"\n  {test}" for test in failed), flush=True)
+    except KeyboardInterrupt:
+        interrupted = True
+        print(f"interrupted: the report counts the {len(runs)} run(s) that completed", flush=True)
     finally:
         kill_all(hogs)
+        signal.signal(signal.SIGTERM, previous)
     taken, failed = tally(runs)
     print(report(taken, failed, seconds), flush=True)
-    return 1 if sum(failed.values()) else 0
+    return 130 if interrupted else 1 if sum(failed.values()) else 0
 
 
 if __name__ == "__main__":
