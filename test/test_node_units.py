@@ -356,3 +356,45 @@ def test_executed_thetas_recognise_exactly_the_bits_of_a_version_run():
     with pytest.raises(ValueError, match=r"policy versions \[1\] do not have 18 values"):
         executed_versions({0: [0.0] * 18, 1: [0.0] * 3}, 18)
     assert len(ExecutedThetas()) == 0
+
+
+# -- boundaries the mutation run found untested ------------------------------------------
+def test_the_first_step_and_version_zero_decode():
+    assert decode_transition(encode_transition(0, 0, np.zeros(9), np.zeros(2)))[:2] == (0, 0)
+    assert decode_reward(reward_msg(0, 0.0, 0.0, 0.0), DT) == (0, 0.0, 0, 0)
+    assert decode_policy_update(encode_policy_update(0, np.zeros(18)), 18)[0] == 0
+    with pytest.raises(MalformedMessage, match="transition contains NaN"):
+        decode_transition([1.0, 0.0] + [float("nan")] * 11)
+
+
+def test_a_malformed_message_is_logged_with_its_noun_and_reason_and_the_log_period_counts_from_the_last_line():
+    now, log = [100.0], Log()
+    refusals = Refusals(log, clock=lambda: now[0], period_s=10.0)
+    callback = refusals.guarded("reward", "/sim_bridge", lambda m: decode_reward(m, DT), lambda r: None,
+                                "feeds the learner")
+    callback(reward_msg(3, nanosec_offset=1), "/sim_bridge")
+    callback(Undecodable("does not deserialize as Vector3Stamped"), "/sim_bridge")  # 0 s later: not logged
+    now[0] = 109.9
+    callback(Undecodable("again"), "/sim_bridge")
+    assert log == ["refused a reward message from /sim_bridge: stamp 0.060000001 is not on the control-step grid "
+                   "of 20000000 ns (1 malformed refused from it on reward)"]
+    now[0] = 110.0
+    callback(Undecodable("does not deserialize as Vector3Stamped"), "/sim_bridge")
+    assert log[1] == ("refused a reward message from /sim_bridge: does not deserialize as Vector3Stamped "
+                      "(4 malformed refused from it on reward)")
+
+
+def test_the_window_needs_steps_plus_one_observations_of_the_version_from_its_first():
+    buffers = StepBuffers()
+    assert buffers.latest_step() == -1 and buffers.latest_segment() == -1 and buffers.take_fresh()
+    fill(buffers, 0, 2, version=0)
+    fill(buffers, 3, 4, version=1, segment=1)  # steps 3…7 under version 1: 5 observations
+    assert buffers.window(1, 5) is None and buffers.window(1, 4)[0] == 3
+    assert buffers.window(1, 4)[1]["steps"].tolist() == [3, 4, 5, 6]
+
+
+def test_the_timeout_is_a_bound_the_robot_may_reach_and_not_pass():
+    hold = CommandHold(0.5)
+    assert hold.offer(0, np.array([0.2, 0.2]), now=10.0)  # the first command answers step 0
+    assert np.array_equal(hold.current(10.5), [0.2, 0.2]) and hold.stopped is False
+    assert np.array_equal(hold.current(10.5001), [0.0, 0.0])
