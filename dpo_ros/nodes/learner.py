@@ -57,7 +57,7 @@ from .wire import decode_policy_update, decode_reward, decode_transition
 from .wire_guard import Refusals
 
 MAX_STALE_SEGMENTS = 3
-DRAIN_PERIOD_S = 0.01  # the hidden readers' fallback drain: the learner is off the control loop's critical path
+DRAIN_PERIOD_S = 0.02  # the hidden readers' fallback drain: the learner is off the control loop's critical path
 UPDATE_NICENESS = 10
 SERVICE_TYPES = {"reset": Trigger, "proceed": Trigger, "get_parameters": GetParameters,
                  "set_parameters": SetParameters}

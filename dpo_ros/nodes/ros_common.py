@@ -26,8 +26,10 @@ HISTORY_QOS = QoSProfile(depth=4096, reliability=ReliabilityPolicy.RELIABLE, his
 # /diagnostics as ROS tools expect it (reliable, volatile, the default depth).
 DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 DIAGNOSTICS_PERIOD_S = 1.0
-# Latched announcements: the newest one reaches every late subscriber.
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+# Latched announcements (policy_updates): every one, up to 4096, reaches a late subscriber. With depth 1 a learner
+# whose reader matched after version 1 was out (a machine under a load of 15) never recorded version 0, and the
+# audit counted its commands as unexplained.
+LATCHED_QOS = QoSProfile(depth=4096, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
