@@ -1,7 +1,6 @@
 """tools/stress_ros_tests.py: the failure counts it reports, and the hogs it never leaves behind."""
 import importlib.util
 import re
-import subprocess
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,7 +46,7 @@ def test_the_hogs_are_killed_when_a_run_is_interrupted(tmp_path, monkeypatch, ca
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(subprocess, "call", interrupted)
+    monkeypatch.setattr(stress, "run_pytest", interrupted)
     assert stress.main(["--runs", "1", "--hogs", "2", "--out", str(tmp_path)]) == 130
     assert len(started) == 2 and all(hog.poll() is not None for hog in started)
     assert "interrupted: the report counts the 0 run(s) that completed" in capsys.readouterr().out

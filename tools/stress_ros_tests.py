@@ -52,6 +52,22 @@ def kill_all(procs: list[subprocess.Popen]) -> None:
         proc.wait()
 
 
+def run_pytest(command: list[str], sink) -> int:
+    """pytest's exit code. Interrupted, pytest gets SIGINT and time to stop the nodes its tests started (and to
+    write its junit-xml) before this script goes on with the interruption."""
+    proc = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, cwd=ROOT)
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(120)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        raise
+
+
 def outcomes(junit: Path) -> dict[str, str]:
     """{test id: "passed" | "failed" | "skipped"} from one pytest junit-xml file (an error counts as failed)."""
     results = {}
@@ -108,9 +124,8 @@ def main(argv=None) -> int:
             junit, log = out / f"run{run}.xml", out / f"run{run}.log"
             started = time.monotonic()
             with open(log, "w") as sink:
-                code = subprocess.call([sys.executable, "-m", "pytest", "-q", "-rA", "-p", "no:cacheprovider",
-                                        f"--junit-xml={junit}", *files], stdout=sink, stderr=subprocess.STDOUT,
-                                       cwd=ROOT)
+                code = run_pytest([sys.executable, "-m", "pytest", "-q", "-rA", "-p", "no:cacheprovider",
+                                   f"--junit-xml={junit}", *files], sink)
             seconds.append(time.monotonic() - started)
             if not junit.exists():
                 print(f"run {run}: pytest exited with {code} and wrote no junit-xml; see {log}", flush=True)
