@@ -22,7 +22,7 @@ from dpo_ros.ros_client import session
 ROOT = Path(__file__).resolve().parents[1]
 # How long a condition that must come true may take: discovery on 2 cores busy with other work took > 20 s.
 PATIENCE_S = 120.0
-RESEND_S = 2.0  # a harmless request unanswered this long is sent again (its response may have been dropped)
+RESEND_S = 0.25  # a harmless request unanswered this long is sent again (its response may have been dropped)
 _domains = itertools.count()
 
 

@@ -30,7 +30,7 @@ REJECT_REASON = "gains must be 3 finite non-negative values"
 LATCHED_DATA = [42.0, 7.0]
 # How long what must happen may take (discovery on a busy machine takes seconds); only a failure waits this long.
 PATIENCE_S = 60.0
-RESEND_S = 2.0  # a request (all of them here are idempotent) unanswered this long is sent again
+RESEND_S = 0.5  # a request (all of them here are idempotent) unanswered this long is sent again
 
 
 def _apply_env(env_json: str) -> None:
