@@ -14,23 +14,26 @@ from typing import Optional
 import numpy as np
 
 from ..core import DPO, Batch, UpdateReport
+from .excitation import Excitation
 from .guard import Guard, Verdict
 
-DECISIONS = ("update", "kept", "rollback", "hold")
+DECISIONS = ("update", "kept", "rollback", "hold", "excite")
 
 
 @dataclass(frozen=True)
 class Step:
     theta: np.ndarray  # the policy for the next batch
-    decision: str  # update: θ' deployed; kept: θ' refused, θ stays; rollback / hold: the guard's anchor
+    decision: str  # update: θ' deployed; kept: θ' refused, θ stays; rollback / hold: the guard's anchor;
+    #                excite: a point of the excitation design (excitation.py), or back to its centre
     reason: str
     report: Optional[UpdateReport]  # None when the guard skipped the update
 
 
 class AdaptationLoop:
-    def __init__(self, dpo: DPO, guard: Optional[Guard] = None) -> None:
+    def __init__(self, dpo: DPO, guard: Optional[Guard] = None, excitation: Optional[Excitation] = None) -> None:
         self.dpo = dpo
         self.guard = guard
+        self.excitation = excitation
         if guard is not None and guard.config.model_check and not dpo.config.predict:
             raise ValueError("guard.model_check needs dpo.predict: true (the δ-MDP's prediction for θ and θ')")
 
@@ -41,10 +44,22 @@ class AdaptationLoop:
     def step(self, batch: Batch, returns: np.ndarray) -> Step:
         """``batch`` was collected by ``self.theta``; ``returns`` are its per-episode (or segment) returns."""
         executed = self.dpo.theta.copy()
-        verdict = self.guard.observe(executed, returns) if self.guard is not None else Verdict("learn", "")
+        # An excitation round's batches are the excitation's to judge, not the guard's (never its anchor).
+        excitation = self.excitation is not None and self.excitation.running
+        verdict = self.guard.observe(executed, returns) if self.guard is not None and not excitation else \
+            Verdict("learn", "")
         if verdict.action != "learn":
             self.dpo.theta = verdict.theta.copy()
             return Step(self.dpo.theta.copy(), verdict.action, verdict.reason, None)
+        if self.excitation is not None:  # starved: deploy the next design point, or update on the pooled round
+            plan = (self.excitation.observe_round(batch, returns) if excitation else self.excitation.observe(
+                executed, batch, returns, self.dpo.grid.fit(batch.states)))
+            if plan is not None:
+                reason = "; ".join(r for r in (verdict.reason, plan.reason) if r)
+                if plan.theta is not None:
+                    self.dpo.theta = plan.theta.copy()
+                    return Step(plan.theta.copy(), "excite", reason, None)
+                self.dpo.theta, batch, verdict = plan.centre.copy(), plan.batch, Verdict("learn", reason)
         theta, report = self.dpo.update(batch)
         model_check = self.guard is not None and self.guard.config.model_check
         if model_check and report.predicted_after < report.predicted_before:

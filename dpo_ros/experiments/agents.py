@@ -9,7 +9,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..adaptation import AdaptationLoop, Guard, GuardConfig, Step
+from ..adaptation import AdaptationLoop, Excitation, ExcitationConfig, Guard, GuardConfig, Step
 from ..baselines import GPOMDP, PGPE, GaussianPolicy
 from ..tasks.rollout import Rollout
 from .setups import TaskSetup, make_dpo
@@ -24,8 +24,10 @@ class DPOAgent:
     def __init__(self, config: dict, setup: TaskSetup) -> None:
         self.setup = setup
         self.dpo = make_dpo(config, setup)
-        guard = config.get("guard", {})
-        self.loop = AdaptationLoop(self.dpo, Guard(GuardConfig(**guard)) if guard.get("enabled") else None)
+        guard, excitation = config.get("guard", {}), config.get("excitation", {})
+        self.loop = AdaptationLoop(self.dpo, Guard(GuardConfig(**guard)) if guard.get("enabled") else None,
+                                   Excitation(ExcitationConfig(**excitation), self.dpo.config.max_step,
+                                              setup.theta0.shape) if excitation.get("enabled") else None)
         self.last_step: Optional[Step] = None
 
     @property
