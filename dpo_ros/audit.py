@@ -8,7 +8,9 @@ clip(θ_v s) for the policy version v it reported. The audit reads the
 episodes the learner stored and the θ of every version the controller
 announced, recomputes each action and counts mismatches (must be 0) and
 actions that no recorded deterministic θ explains — the only way a random
-action could have been executed (must be 0).
+action could have been executed (must be 0). Versions the learner deployed as points of its excitation
+design (``adaptation/excitation.py``: decision ``excite``, a θ no earlier version had) are counted apart,
+with their commands: they are explained as clip(θ_v s) like every other version, none is a random action.
 """
 from __future__ import annotations
 
@@ -20,14 +22,27 @@ from pathlib import Path
 import numpy as np
 
 from .core import LinearPolicy
-from .nodes.run_store import RunStore
+from .nodes.run_store import RunStore, read_json
+
+
+def excitation_versions(store: RunStore, versions: dict[int, np.ndarray]) -> set[int]:
+    """Versions first deployed by an ``excite`` decision of the learner (its θ records), not a re-deployment."""
+    found = set()
+    for path in sorted((store.root / "thetas").glob("[0-9]*.json")):
+        record = read_json(path)
+        version = record["version"]
+        if record.get("decision") == "excite" and record["accepted"] and version in versions and not any(
+                np.array_equal(versions[version], versions[v]) for v in versions if v < version):
+            found.add(version)
+    return found
 
 
 def audit_run(run_dir: Path) -> dict:
     store = RunStore(Path(run_dir))
     versions = {v: np.asarray(theta, float).reshape(2, 9) for v, theta in store.load_versions().items()}
+    excitation = excitation_versions(store, versions)
     policy = LinearPolicy(9, -np.ones(2), np.ones(2))
-    checked = mismatches = unexplained = 0
+    checked = mismatches = unexplained = excitation_commands = 0
     worst = 0.0
     for _, _, record in store.all_episodes():
         have = record["versions"] >= 0
@@ -41,10 +56,12 @@ def audit_run(run_dir: Path) -> dict:
             differ = ~np.all(expected == actual, axis=1)
             mismatches += int(differ.sum())
             checked += int(rows.sum())
+            excitation_commands += int(rows.sum()) if int(version) in excitation else 0
             worst = max(worst, float(np.max(np.abs(expected - actual))))
     return {"commands_checked": checked, "mismatches": mismatches, "unexplained_versions": unexplained,
             "random_actions": mismatches + unexplained, "max_abs_difference": worst,
-            "versions_recorded": len(versions)}
+            "versions_recorded": len(versions), "excitation_versions": len(excitation),
+            "excitation_commands": excitation_commands}
 
 
 def main(argv=None) -> int:
@@ -62,7 +79,8 @@ def main(argv=None) -> int:
     result = audit_run(Path(args.run_dir))
     print(json.dumps(result, indent=1))
     print(f"{result['commands_checked']} commands recomputed: {result['mismatches']} mismatches, "
-          f"{result['random_actions']} actions drawn at random")
+          f"{result['random_actions']} actions drawn at random; {result['excitation_commands']} of them by "
+          f"{result['excitation_versions']} excitation version(s)")
     return 0 if result["random_actions"] == 0 else 1
 
 

@@ -6,8 +6,9 @@ however long it runs. Below ``min_level`` the learner runs a *round* of excitati
 batch's θ (the round's centre, the incumbent):
 
 1. ``θ_c + a d_k`` for one batch, then ``θ_c − a d_k`` for one batch: an antithetic pair along the design
-   direction ``d_k``, the k-th row (k = 1, 2, …, cycling; row 0 is constant) of the Sylvester–Hadamard
-   matrix of the next power of two above θ's entry count, restricted to its first entries: every entry of θ
+   direction ``d_k``, row k (cycling) of a two-level orthogonal design: columns 1…n of the Sylvester–Hadamard
+   matrix of order m, the next power of two above θ's entry count n. Over a cycle of m rounds every entry
+   is raised as often as lowered and every two entries are uncorrelated (Plackett–Burman); every entry of θ
    moves by exactly ±a. ``a = amplitude × (1 − level / min_level)``: the full amplitude on a batch whose
    states do not move at all, less as richness returns;
 2. the finite difference of the pair: when the better point's batch beats the centre's by more than ``z``
@@ -56,15 +57,15 @@ class ExcitationConfig:
 
 
 def hadamard_directions(n_entries: int) -> np.ndarray:
-    """The design table: rows 1… of the Sylvester–Hadamard matrix of the next power of two above
-    ``n_entries``, first ``n_entries`` columns (±1 entries; row 0, all ones, left out)."""
+    """The design table (m × n_entries, ±1): columns 1…n_entries of the Sylvester–Hadamard matrix of order m,
+    the next power of two above ``n_entries`` (column 0, all ones, would raise one entry in every round)."""
     size = 1
     while size <= n_entries:
         size *= 2
     h = np.ones((1, 1))
     while len(h) < size:
         h = np.block([[h, h], [h, -h]])
-    return h[1:, :n_entries]
+    return h[:, 1:n_entries + 1]
 
 
 def pooled(batches: list[Batch]) -> Batch:
@@ -101,7 +102,7 @@ class Excitation:
         self.shape = tuple(theta_shape)
         self.directions = hadamard_directions(int(np.prod(self.shape)))
         self.phase: Optional[str] = None  # PHASES: what the batch being collected runs; None: no round
-        self.rounds = 0  # rounds started: round k uses design row k (cycling)
+        self.rounds = 0  # rounds started: round k uses design row k − 1 (cycling)
         self.centre: Optional[np.ndarray] = None
         self.centre_measure = (0.0, 0.0)  # (mean, squared SE) of the starved batch
         self.plus_measure: Optional[tuple] = None
@@ -163,14 +164,15 @@ class Excitation:
         return Plan(self.centre.copy(), f"excitation round {self.rounds}: back to its centre{why}")
 
     def _row(self) -> int:
-        return 1 + (self.rounds - 1) % len(self.directions)
+        return (self.rounds - 1) % len(self.directions)
 
     def _design(self, sign: int) -> np.ndarray:
-        return self.centre + sign * self.step_size * self.directions[self._row() - 1].reshape(self.shape)
+        return self.centre + sign * self.step_size * self.directions[self._row()].reshape(self.shape)
 
-    def status(self) -> str:
-        return (f"excitation: {self.rounds} round(s), {self.segments} design batch(es), return spent "
-                f"{self.spent:.3f}{f', running ({self.phase})' if self.running else ''}")
+    def counts(self) -> dict:
+        """What excitation cost so far, as runs record it."""
+        return {"rounds": self.rounds, "segments": self.segments, "spent": self.spent, "cut": self.cut,
+                "taken": self.taken}
 
     # -- persistence (the ROS learner resumes from its run directory) ----------
     _SCALARS = ("phase", "rounds", "step_size", "segments", "spent", "cut", "taken")

@@ -62,8 +62,10 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
         if progress is not None:
             progress.put((seed, iteration, curves["return"][-1], curves["failures"][-1], learned - sampled))
     references = setup.references() if setup.references is not None else {}
+    excitation = getattr(getattr(agent, "loop", None), "excitation", None)
     return {"seed": seed, "curves": curves, "thetas": thetas, "visitation": visits, "references": references,
-            "guard": guard_log, "calibration": calibration}
+            "guard": guard_log, "calibration": calibration,
+            "excitation": None if excitation is None else excitation.counts()}
 
 
 def summarise(config: dict, results: list[dict]) -> dict:
@@ -85,6 +87,7 @@ def summarise(config: dict, results: list[dict]) -> dict:
             "model_failed_cells": int(sum(sum(r["curves"]["model_failed_cells"]) for r in results)),
             # the adaptation loop's guard (DPO with a guard section): rollbacks to the best executed θ
             "rollbacks": int(sum(e["decision"] == "rollback" for r in results for e in r.get("guard", []))),
+            **excitation_totals(results),
             # cells whose rows came from an "almost solved" MLE answer within the bounds (mle_model.py);
             # seed files written before the count existed, and ROS runs (delta model), have no such curve
             "model_inaccurate_cells": int(sum(sum(r["curves"].get("model_inaccurate_cells", []))
@@ -109,6 +112,17 @@ def summarise(config: dict, results: list[dict]) -> dict:
         summary["visitation"] = {k: np.mean([r["visitation"][k] for r in results], axis=0).tolist()
                                  for k in results[0]["visitation"]}
     return summary
+
+
+def excitation_totals(results: list[dict]) -> dict:
+    """Batches run at excitation design points and the return they cost against their centres, over seeds
+    (empty for runs without excitation)."""
+    counts = [r["excitation"] for r in results if r.get("excitation")]
+    if not counts:
+        return {}
+    return {"excitation_segments": int(sum(c["segments"] for c in counts)),
+            "excitation_spent": float(sum(c["spent"] for c in counts)),
+            "excitation_rounds": int(sum(c["rounds"] for c in counts))}
 
 
 def write_json_atomic(path: Path, data) -> None:

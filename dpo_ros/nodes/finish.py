@@ -11,6 +11,7 @@ def finish_run(store: RunStore, config: dict, history: dict, references: dict) -
     iterations = len(history["return"])
     result = {"seed": config["seed"], "thetas": history["thetas"], "visitation": history["visitation"],
               "references": references, "guard": history.get("guard", []),
+              "excitation": history.get("excitation"),
               "calibration": history.get("calibration", []),
               "curves": {"return": history["return"], "failures": [0] * iterations,
                          "update_seconds": history["update_seconds"], "sample_seconds": history["sample_seconds"],

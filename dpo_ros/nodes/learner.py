@@ -56,7 +56,7 @@ MAX_STALE_SEGMENTS = 3
 UPDATE_NICENESS = 10
 SERVICE_TYPES = {"reset": Trigger, "proceed": Trigger, "get_parameters": GetParameters,
                  "set_parameters": SetParameters}
-NOTES = {"rollback": "  (rollback)", "hold": "  (holding)"}
+NOTES = {"rollback": "  (rollback)", "hold": "  (holding)", "excite": "  (excitation)"}
 
 
 class Learner(LifecycleNode):

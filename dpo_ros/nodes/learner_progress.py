@@ -32,6 +32,8 @@ class LearnerProgress:
             agent.dpo.theta = np.asarray(state["theta"], float)
             if agent.loop.guard is not None:
                 agent.loop.guard.load_state_dict(state["guard"])
+            if agent.loop.excitation is not None and state.get("excitation") is not None:
+                agent.loop.excitation.load_state_dict(state["excitation"])
             if state["grid_low"] is not None:
                 agent.dpo.grid.set_bounds(np.asarray(state["grid_low"]), np.asarray(state["grid_high"]))
         self.batch = store.episodes(self.iteration)  # segment index (or first step of a window) -> record
@@ -60,7 +62,8 @@ class LearnerProgress:
             "theta": self.agent.theta.tolist(),
             "grid_low": None if grid.low is None else grid.low.tolist(),
             "grid_high": None if grid.high is None else grid.high.tolist(), "history": self.history,
-            "guard": None if self.agent.loop.guard is None else self.agent.loop.guard.state_dict()})
+            "guard": None if self.agent.loop.guard is None else self.agent.loop.guard.state_dict(),
+            "excitation": None if self.agent.loop.excitation is None else self.agent.loop.excitation.state_dict()})
 
     def record(self, rollout: Rollout, step: Step, theta_before: np.ndarray, proposed: np.ndarray, accepted: bool,
                reason: str, update_seconds: float, sample_seconds: float) -> float:
@@ -78,6 +81,8 @@ class LearnerProgress:
         h = self.history
         entry, calibrated = step_records(self.iteration, step)
         h["guard"] += [entry] if entry else []
+        if self.agent.loop.excitation is not None:
+            h["excitation"] = self.agent.loop.excitation.counts()
         h["calibration"] += [calibrated] if calibrated else []
         h["return"].append(mean_return)
         h["update_seconds"].append(update_seconds)
