@@ -107,6 +107,7 @@ class Excitation:
         self.centre_measure = (0.0, 0.0)  # (mean, squared SE) of the starved batch
         self.plus_measure: Optional[tuple] = None
         self.step_size = 0.0
+        self.column_scale = np.ones(self.shape[-1])
         self.pool: list[Batch] = []
         self.segments = 0  # batches run at a design point
         self.spent = 0.0  # Σ (centre's batch return − design point's batch return)
@@ -124,6 +125,9 @@ class Excitation:
         if level >= self.config.min_level:
             return None
         self.centre, self.centre_measure = np.array(theta, float), _measure(returns)
+        # Each column's step divided by the largest reading its state can take (at least 1): no entry's
+        # perturbation moves the action by more than a (accelerometer y reads up to 17, gyro z up to 3).
+        self.column_scale = 1.0 / np.maximum(1.0, np.maximum(np.abs(grid.low), np.abs(grid.high)))
         # Just under the amplitude: the pair's points, 2a apart, are recomputed by the controller with rounding.
         self.step_size = self.config.amplitude * STEP_MARGIN * (1.0 - level / self.config.min_level)
         self.pool, self.phase = [batch], "plus"
@@ -167,7 +171,8 @@ class Excitation:
         return (self.rounds - 1) % len(self.directions)
 
     def _design(self, sign: int) -> np.ndarray:
-        return self.centre + sign * self.step_size * self.directions[self._row()].reshape(self.shape)
+        return self.centre + sign * self.step_size * self.directions[self._row()].reshape(self.shape) * \
+            self.column_scale
 
     def counts(self) -> dict:
         """What excitation cost so far, as runs record it."""
@@ -180,7 +185,7 @@ class Excitation:
     def state_dict(self) -> dict:
         return {**{k: getattr(self, k) for k in self._SCALARS},
                 "centre": None if self.centre is None else self.centre.tolist(),
-                "centre_measure": list(self.centre_measure),
+                "centre_measure": list(self.centre_measure), "column_scale": self.column_scale.tolist(),
                 "plus_measure": None if self.plus_measure is None else list(self.plus_measure),
                 "pool": [{k: v.tolist() for k, v in asdict(b).items()} for b in self.pool]}
 
@@ -189,5 +194,6 @@ class Excitation:
             setattr(self, k, state[k])
         self.centre = None if state["centre"] is None else np.asarray(state["centre"], float)
         self.centre_measure = tuple(state["centre_measure"])
+        self.column_scale = np.asarray(state["column_scale"], float)
         self.plus_measure = None if state["plus_measure"] is None else tuple(state["plus_measure"])
         self.pool = [Batch.from_arrays(**b) for b in state["pool"]]

@@ -17,7 +17,7 @@ import numpy as np
 
 from .config import resolve_with_options
 from .recovery import recovery
-from .runner import load_seed_results, run_experiment, write_json_atomic
+from .runner import excitation_totals, load_seed_results, run_experiment, write_json_atomic
 
 BOOTSTRAP_SAMPLES = 2000
 EPISODIC_ONLY = ("pgpe",)
@@ -87,6 +87,7 @@ def suite_row(algo: str, mode: str, offset: float, results: list[dict], tail: in
         "seeds_below_prefault": int(np.sum(finals < pre - np.array([f["prefault_se"] for f in refs]))),
         "rollbacks": int(sum(e["decision"] == "rollback" for r in results for e in r.get("guard", []))),
         "random_actions": int(sum(sum(r["curves"]["random_actions"]) for r in results)),
+        **excitation_totals(results),
         "mean_curve": returns.mean(axis=0).tolist(),
     }
     predicted, realised = calibration_pairs(results)

@@ -50,7 +50,7 @@ MINIGOLF_RUNS = [("dpo", "dpo", []), ("dpo-interval", "dpo-interval", []), ("dpo
                  ("reinforce", "reinforce", []), ("reinforce-star", "reinforce-star", [])]
 DI_GRIDS = [3, 5, 9, 13]
 SUITE = {"algos": ["dpo", "pgpe"], "modes": ["episodic", "continuous"], "offsets": [-35, -20, 0, 20, 35]}
-MIDRUN = {"algos": ["dpo"], "modes": ["continuous"], "offsets": [20], "sets": ["env.fault_at_iteration=20"]}
+MIDRUN = {"algos": ["dpo"], "modes": ["continuous"], "offsets": [20, -35], "sets": ["env.fault_at_iteration=20"]}
 
 
 class Reproduction:
