@@ -232,3 +232,17 @@ def test_the_audit_refuses_commands_of_a_perturbed_theta_that_never_passed_valid
     fake_run(tmp_path, DESIGN + 1e-3)  # commands of a θ no recorded version holds
     result = audit_run(tmp_path)
     assert result["mismatches"] == 30 and result["random_actions"] == 30
+
+
+def test_a_healthy_robot_never_excites_and_learns_exactly_as_without_excitation():
+    from dpo_ros.experiments.config import resolve_config
+    from dpo_ros.experiments.runner import run_seed
+
+    runs = {}
+    for enabled in (True, False):
+        config = resolve_config("robot-adaptation", "dpo", ["env.compass_offset_deg=0", "batch.mode=continuous",
+                                                            "reference.episodes=2", f"excitation.enabled={enabled}"])
+        config["iterations"] = 3
+        runs[enabled] = run_seed(config, 100)
+    assert runs[True]["excitation"]["rounds"] == 0 and runs[False]["excitation"] is None
+    assert runs[True]["thetas"] == runs[False]["thetas"] and runs[True]["thetas"][1] != runs[True]["thetas"][0]
