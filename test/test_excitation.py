@@ -103,7 +103,9 @@ def test_a_starved_batch_runs_an_antithetic_pair_returns_to_the_centre_then_upda
     steps = run(loop, [(orbit, 0.0), (orbit, 0.004), (orbit, -0.002), (orbit, 0.0)])  # within the noise
     assert [s.decision for s in steps] == ["excite", "excite", "excite", "update"]
     a = 0.5 * (1 - 1e-9)  # the full amplitude: the orbit's level is 0
-    direction = hadamard_directions(18)[0].reshape(2, 9)
+    # Each column over the largest reading of its state in the grid (at least 1): accelerometer y's up to 17.
+    scale = 1 / np.maximum(1, np.maximum(np.abs(dpo.grid.low), np.abs(dpo.grid.high)))
+    direction = hadamard_directions(18)[0].reshape(2, 9) * scale
     np.testing.assert_allclose(steps[0].theta, THETA0 + a * direction, rtol=0, atol=1e-15)
     np.testing.assert_allclose(steps[1].theta, THETA0 - a * direction, rtol=0, atol=1e-15)
     np.testing.assert_array_equal(steps[2].theta, THETA0)  # back to the executed centre
@@ -159,6 +161,16 @@ def test_the_better_point_of_a_pair_that_beats_the_centre_becomes_the_learners_t
     assert loop.guard.window.means == [2.0]
 
 
+def test_a_starved_theta_below_the_incumbent_by_more_than_the_budget_is_left_to_the_guard():
+    loop, dpo = make_loop(budget=0.5)
+    orbit = orbit_batch()
+    # round 1 around θ0 (starved, 1.0): its pair and centre at 1.0, then the update; the learned θ falls to −2
+    steps = run(loop, [(orbit, 1.0)] * 4 + [(orbit, -2.0)] * 3)
+    assert [s.decision for s in steps] == ["excite"] * 3 + ["update"] * 3 + ["rollback"]
+    assert loop.excitation.rounds == 1  # no round around the failing θ: the guard judged it and rolled back
+    np.testing.assert_array_equal(steps[-1].theta, THETA0)
+
+
 def test_a_rich_batch_never_excites():
     loop, dpo = make_loop()
     rng = np.random.default_rng(1)
@@ -169,7 +181,7 @@ def test_a_rich_batch_never_excites():
 
 
 def test_state_round_trip_mid_round_continues_identically():
-    plans = [(orbit_batch(centre=0.001 * i), float(np.cos(i))) for i in range(12)]
+    plans = [(orbit_batch(centre=0.001 * i), 0.3 * float(np.cos(i))) for i in range(12)]
     loop, _ = make_loop()
     run(loop, plans[:5])
     assert loop.excitation.running

@@ -21,7 +21,8 @@ batch's θ (the round's centre, the incumbent):
 Bounds. Every entry of a design point is within a ≤ ``max_step / 2`` of θ_c, so the step θ_c → θ_c + a d_k
 and the pair's step 2a are within the controller's ``max_theta_step``; the return to θ_c is to an executed θ.
 A design point whose batch falls below the centre's batch by more than ``budget`` ends the round at once
-(the pair's second point is not run). ``segments`` and ``spent`` (the sum of the centre's return minus each
+(the pair's second point is not run), and a starved batch below the guard's incumbent by more than the budget
+starts no round (the guard's to roll back). ``segments`` and ``spent`` (the sum of the centre's return minus each
 design batch's return) count what excitation cost.
 
 No random number anywhere: the design is a constant table, the θ sequence a pure function of the data.
@@ -119,10 +120,16 @@ class Excitation:
         """The batch being collected belongs to a round (a design point or the centre's re-run)."""
         return self.phase is not None
 
-    def observe(self, theta: np.ndarray, batch: Batch, returns: np.ndarray, grid: StateGrid) -> Optional[Plan]:
-        """A batch of an ordinary θ: the first design point if it is starved, else None (learn as usual)."""
+    def observe(self, theta: np.ndarray, batch: Batch, returns: np.ndarray, grid: StateGrid,
+                incumbent: Optional[float] = None) -> Optional[Plan]:
+        """A batch of an ordinary θ: the first design point if it is starved, else None (learn as usual).
+
+        A θ whose batch is below the ``incumbent``'s level (the guard's) by more than the budget is no centre:
+        it is the guard's to roll back, and excitation around it would only add to the loss.
+        """
         level = excitation_level(batch.states, grid)
-        if level >= self.config.min_level:
+        if level >= self.config.min_level or (incumbent is not None and
+                                               float(np.mean(returns)) < incumbent - self.config.budget):
             return None
         self.centre, self.centre_measure = np.array(theta, float), _measure(returns)
         # Each column's step divided by the largest reading its state can take (at least 1): no entry's

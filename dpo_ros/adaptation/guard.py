@@ -173,6 +173,12 @@ class Guard:
             why += f"; {self.rollbacks_in_a_row} rollbacks in a row: holding the anchor, updates paused"
         return Verdict("rollback", why, self.anchor_theta)
 
+    @property
+    def level(self) -> Optional[float]:
+        """The incumbent's (anchor's) mean batch return, None before the first batch: excitation runs only
+        around a θ that holds it (excitation.py)."""
+        return self.anchor.mean if self.anchor.means else None
+
     def status(self) -> str:
         """One line for an operator (the learner's /diagnostics)."""
         if self.anchor_theta is None:

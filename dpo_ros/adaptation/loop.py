@@ -53,7 +53,7 @@ class AdaptationLoop:
             return Step(self.dpo.theta.copy(), verdict.action, verdict.reason, None)
         if self.excitation is not None:  # starved: deploy the next design point, or update on the pooled round
             plan = (self.excitation.observe_round(batch, returns) if excitation else self.excitation.observe(
-                executed, batch, returns, self.dpo.grid.fit(batch.states)))
+                executed, batch, returns, self.dpo.grid.fit(batch.states), self.guard and self.guard.level))
             if plan is not None:
                 reason = "; ".join(r for r in (verdict.reason, plan.reason) if r)
                 if plan.theta is not None:
