@@ -12,7 +12,7 @@ from dpo_ros.experiments.provenance import code_commit
 from dpo_ros.experiments.render import FIGURE_PARTS, replace_blocks, update_docs
 
 ROWS = {"minigolf": 6, "double-integrator": 6, "fault-suite": 15 + 2, "robot-thesis": 4, "ros-demo": 1,
-        "cost": 5 + 1}  # the suite's 15 combinations, the mid-run faults (20°, −35°); the cost table's 5 parts, total
+        "cost": 5 + 1}  # the suite's 15 combinations, the mid-run faults (20°, −35°); the cost table's parts, total
 
 
 @pytest.fixture(scope="module")

@@ -48,11 +48,12 @@ guard:                    # dpo_ros/adaptation/guard.py: roll back to the best e
   hold_batches: 10        # ... for this many batches, doubling per hold without a promotion
   resume_z: 4.0           # a held anchor this far below its own earlier batches: conditions changed
   model_check: false      # also refuse a θ' the δ-MDP predicts worse than θ
-excitation:               # dpo_ros/adaptation/excitation.py: a fixed design around θ when a batch offers no choice
+excitation:               # dpo_ros/adaptation/excitation.py: a fixed design around θ while batches are starved
   enabled: true
   min_level: 0.2          # starved: the batch's states spread less than this along some direction (bin widths)
-  amplitude: 0.5          # the design's step per θ entry on a batch whose states do not move (<= dpo.max_step / 2)
-  budget: 0.5             # a design point's batch this far below its centre's ends the round
+  amplitude: 0.5          # the design's step per θ entry when the states do not move (<= dpo.max_step / 2)
+  budget: 0.5             # a design point this far below its centre ends the round; a starved θ this far
+                          # below the guard's incumbent starts none
   z: 2.0                  # the pair's better point is taken as θ when it beats the centre by z SE
 pgpe:
   alpha: 1.0
