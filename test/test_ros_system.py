@@ -138,8 +138,10 @@ def plant_foreign_command(bag, planted):
 def test_lockstep_with_a_mid_run_fault_and_rollbacks_is_the_offline_theta_sequence(tmp_path):
     # A guard this jumpy rolls back at iterations 2 and 4 (offline, seed 0), the fault appears with batch 2:
     # the sim's schedule and the learner's rollbacks must give the offline run's θ file byte for byte.
+    # Excitation off: 40-step batches count as starved, and its rounds would take the guard's batches
+    # (test_ros_excitation.py runs both).
     sets = SMALL + ["env.fault_at_iteration=2", "guard.window=1", "guard.long_window=1", "guard.z=0.01",
-                    "guard.rollback_z=0.01", "guard.max_rollbacks=50"]
+                    "guard.rollback_z=0.01", "guard.max_rollbacks=50", "excitation.enabled=false"]
     out = tmp_path / "run"
     args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "5", "--out", str(out),
             "--domain-id", str(new_domain()), *[a for s in sets for a in ("--set", s)]]
