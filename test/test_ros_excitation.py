@@ -8,11 +8,13 @@ from test_ros_system import SMALL, offline_run
 
 
 def test_continuous_lockstep_with_excitation_and_rollbacks_is_bit_identical_to_the_offline_runner(tmp_path):
-    # Every batch counts as starved; the fault (−35°) appears with batch 2 and a guard this jumpy rolls back
-    # at iterations 4 and 6 (offline, seed 0): a round (+ point, − point, back to the centre), its pooled
-    # update, then two rollbacks — each design point a policy version pushed through the controller's validation.
-    sets = SMALL + ["batch.mode=continuous", "excitation.min_level=100", "env.fault_at_iteration=2",
-                    "env.compass_offset_deg=-35", "guard.window=1", "guard.long_window=1", "guard.z=0.01",
+    # Every batch counts as starved, but a tight budget starts no round around a θ below the guard's incumbent;
+    # the fault (−35°) appears with batch 2 and a guard this jumpy rolls back at iterations 4 and 6 (offline,
+    # seed 0): a round (+ point, − point, back to the centre), its pooled update, then two rollbacks — each
+    # design point a policy version pushed through the controller's validation.
+    sets = SMALL + ["batch.mode=continuous", "excitation.min_level=100", "excitation.budget=0.05",
+                    "env.fault_at_iteration=2",
+                    "env.compass_offset_deg=-35.0", "guard.window=1", "guard.long_window=1", "guard.z=0.01",
                     "guard.rollback_z=0.01", "guard.max_rollbacks=50"]
     out = tmp_path / "run"
     args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "7", "--out", str(out),
