@@ -8,9 +8,10 @@ batch's θ (the round's centre, the incumbent):
 1. ``θ_c + a d_k`` for one batch, then ``θ_c − a d_k`` for one batch: an antithetic pair along the design
    direction ``d_k``, row k (cycling) of a two-level orthogonal design: columns 1…n of the Sylvester–Hadamard
    matrix of order m, the next power of two above θ's entry count n. Over a cycle of m rounds every entry
-   is raised as often as lowered and every two entries are uncorrelated (Plackett–Burman); every entry of θ
-   moves by exactly ±a. ``a = amplitude × (1 − level / min_level)``: the full amplitude on a batch whose
-   states do not move at all, less as richness returns;
+   is raised as often as lowered and every two entries are uncorrelated (Plackett–Burman). Entry (i, j)
+   moves by ±a / max(1, the largest |reading| of state j in the grid), so no column moves the action by
+   more than a; ``a = amplitude × (1 − level / min_level)``: the full amplitude on a batch whose states do
+   not move at all, less as richness returns;
 2. the finite difference of the pair: when the better point's batch beats the centre's by more than ``z``
    standard errors of the difference, that point (executed, so the controller takes it whatever the step)
    becomes the learner's θ: an ordinary policy from then on, judged by the guard, updated by DPO;
@@ -21,9 +22,9 @@ batch's θ (the round's centre, the incumbent):
 Bounds. Every entry of a design point is within a ≤ ``max_step / 2`` of θ_c, so the step θ_c → θ_c + a d_k
 and the pair's step 2a are within the controller's ``max_theta_step``; the return to θ_c is to an executed θ.
 A design point whose batch falls below the centre's batch by more than ``budget`` ends the round at once
-(the pair's second point is not run), and a starved batch below the guard's incumbent by more than the budget
-starts no round (the guard's to roll back). ``segments`` and ``spent`` (the sum of the centre's return minus each
-design batch's return) count what excitation cost.
+(the pair's second point is not run), and a starved batch below the guard's incumbent by more than the
+budget starts no round (the guard's to roll back). ``segments`` and ``spent`` (the sum of the centre's
+return minus each design batch's return) count what excitation cost.
 
 No random number anywhere: the design is a constant table, the θ sequence a pure function of the data.
 Each design point is deployed as its own policy version through the controller's validated parameter path,
