@@ -180,6 +180,12 @@ class Guard:
         self.refresh = self.holding = False
         self.refused, self.last_refusal = self.refused + 1, reason
 
+    @property
+    def level(self) -> Optional[float]:
+        """The incumbent's (anchor's) mean batch return, None before the first batch: excitation runs only
+        around a θ that holds it (excitation.py)."""
+        return self.anchor.mean if self.anchor.means else None
+
     def status(self) -> str:
         """One line for an operator (the learner's /diagnostics)."""
         refused = f"; {self.refused} deployment(s) refused, last: {self.last_refusal}" if self.refused else ""
