@@ -39,6 +39,7 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
     for iteration in range(config["iterations"]):
         start = time.perf_counter()
         ro = setup.collect(agent.behaviour(algo_rng, setup.episodes), env_rng)
+        curves["random_actions"].append(int(agent.random_actions(ro)))  # against the θ that collected ro
         sampled = time.perf_counter()
         agent.learn(ro)
         learned = time.perf_counter()
@@ -49,7 +50,6 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
         curves["failures"].append(int(ro.failed.sum()))
         curves["sample_seconds"].append(sampled - start)
         curves["update_seconds"].append(learned - sampled)
-        curves["random_actions"].append(int(agent.random_actions(ro)))
         curves["model_failed_cells"].append(getattr(agent, "model_failed_cells", 0))
         curves["model_inaccurate_cells"].append(getattr(agent, "model_inaccurate_cells", 0))
         thetas.append(agent.theta.tolist())
