@@ -129,3 +129,89 @@ def test_the_loop_rolls_back_to_an_executed_theta_and_skips_the_update():
     np.testing.assert_array_equal(step.theta, executed[0])  # θ0, already executed: no new kind of action
     np.testing.assert_array_equal(loop.theta, executed[0])
     assert not np.array_equal(executed[1], executed[0])  # the updates before it did move θ
+
+
+def exact(mean):
+    """A batch of two returns whose mean is ``mean`` and whose mean's squared standard error is exactly 1."""
+    return np.array([mean - 1.0, mean + 1.0])
+
+
+def run_scores(guard, learned):
+    """θ is its own score: the anchor's batches score what its θ says, each learned θ the next of ``learned``."""
+    theta, actions = np.zeros(1), []
+    for score in learned:
+        verdict = guard.observe(theta, exact(theta[0]))
+        actions.append(verdict.action)
+        theta = verdict.theta if verdict.action != "learn" else np.array([score])
+    return actions
+
+
+def hold_lengths(actions):
+    lengths, run = [], 0
+    for action in actions:
+        if action == "hold":
+            run += 1
+        elif run:
+            lengths.append(run)
+            run = 0
+    return lengths
+
+
+def test_a_slow_drift_below_the_short_windows_reach_is_caught_by_the_long_window():
+    # One anchor batch (SE 1) against learned batches 2.2 below it, each of SE 1: the 3-batch window's
+    # difference needs 2 × √(1 + 1/3) = 2.31, the 10-batch mean's only 2 × √(1 + 1/10) = 2.10.
+    actions = run_scores(Guard(GuardConfig(window=3, long_window=10)), [-2.2] * 12)
+    assert "rollback" in actions
+    assert "rollback" not in run_scores(Guard(GuardConfig(window=3, long_window=3)), [-2.2] * 12)
+
+
+def test_each_hold_without_a_promotion_lasts_twice_as_long_and_a_promotion_starts_again_at_one():
+    harmful_run = [-5.0] * 60
+    lengths = hold_lengths(run_scores(Guard(GuardConfig(hold_batches=4)), harmful_run))
+    assert lengths[:2] == [3, 7]  # 4 batches, then 8 (the last batch of each hold lets learning start)
+    guard = Guard(GuardConfig(hold_batches=4))
+    first = run_scores(guard, [-5.0] * 12)
+    assert hold_lengths(first) == [3] and not guard.holding
+    run_scores(guard, [5.0] * 4)  # the guard keeps its state: a far better θ is promoted, holds start again
+    assert guard.holds == 0 and guard.anchor_theta[0] == 5.0
+    assert hold_lengths(run_scores(guard, [-5.0] * 30))[0] == 3
+
+
+@pytest.mark.parametrize("z, rollback_z, drop, expected", [(10.0, 1.0, -2.0, "rollback"), (1.0, 10.0, -2.0, None)])
+def test_the_rollback_threshold_is_rollback_z_and_the_promotion_threshold_is_z(z, rollback_z, drop, expected):
+    # A drop of 2 against an SE of the difference of √(1 + 1/3) = 1.15 clears 1 SE and not 10.
+    actions = run_scores(Guard(GuardConfig(z=z, rollback_z=rollback_z)), [drop] * 4)
+    assert ("rollback" in actions) == (expected == "rollback")
+    guard = Guard(GuardConfig(z=rollback_z, rollback_z=z))  # the mirror: a gain of 2 promotes under z = 1 only
+    run_scores(guard, [-drop] * 4)
+    assert (guard.anchor_theta[0] == -drop) == (rollback_z == 1.0)
+
+
+class _PredictingDPO:
+    """What the loop needs of DPO, with a chosen δ-MDP prediction for θ and θ'."""
+
+    class config:
+        predict = True
+
+    def __init__(self, before, after):
+        from dpo_ros.core import StateGrid
+
+        self.theta, self.grid, self.prediction = np.zeros((1, 1)), StateGrid([1]), (before, after)
+
+    def update(self, batch):
+        from types import SimpleNamespace
+
+        before, after = self.prediction
+        return self.theta + 1.0, SimpleNamespace(predicted_before=before, predicted_after=after)
+
+
+@pytest.mark.parametrize("before, after, decision", [(1.0, 0.5, "kept"), (1.0, 1.5, "update")])
+def test_the_model_check_refuses_a_theta_the_model_predicts_worse_and_deploys_one_it_predicts_better(
+        before, after, decision):
+    from dpo_ros.core import Batch
+
+    loop = AdaptationLoop(_PredictingDPO(before, after), Guard(GuardConfig(model_check=True)))
+    batch = Batch.from_arrays(np.zeros((4, 1)), np.zeros((4, 1)), np.zeros(4), np.zeros((4, 1)))
+    step = loop.step(batch, exact(0.0))
+    assert step.decision == decision
+    np.testing.assert_array_equal(step.theta, np.zeros((1, 1)) if decision == "kept" else np.ones((1, 1)))
