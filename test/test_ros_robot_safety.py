@@ -13,8 +13,9 @@ from rcl_interfaces.srv import SetParameters
 
 from dpo_ros.nodes.ros_common import HISTORY_QOS
 from dpo_ros.nodes.run_store import RunStore
-from ros_harness import ROOT, call, new_domain, probe_node, ros_env, start, start_active_controller, stop
-from test_ros_system import diagnostics_of, get_theta, set_theta
+from ros_harness import (ROOT, Diagnostics, call, new_domain, probe_node, ros_env, start, start_active_controller,
+                         stop)
+from test_ros_system import get_theta, set_theta
 
 IDENTIFIED_READERS = 2  # the controller's hidden reader and its doorbell, per sensor topic
 
@@ -35,16 +36,16 @@ def test_a_lockstep_hold_gives_no_safety_stop_and_a_dead_simulator_still_stops_t
                                     "wait_for_subscribers": IDENTIFIED_READERS}, domain, tmp_path / "sim.log")
     try:
         with probe_node(domain) as (node, spin_until):
-            held = diagnostics_of(node, spin_until, "controller",
-                                  lambda s: values_of(s)["held by the simulator"] == "True")
-            assert held is not None and held.level == Status.OK, "no hold announced"
+            diagnostics = Diagnostics(node)
+            held = diagnostics.first(spin_until, "controller", lambda s: values_of(s)["held by the simulator"] == "True")
+            assert held.level == Status.OK, "no hold announced"
             # ten stale_timeouts into the hold (no learner releases it): held, never stopped
             spin_until(lambda: False, 3.0)
-            later = diagnostics_of(node, spin_until, "controller", lambda s: True)
+            later = diagnostics.statuses["controller"][-1]
             assert values_of(later)["safety stops"] == "0" and values_of(later)["held by the simulator"] == "True"
             kill(sim)  # a stream that is really stale: no more announcements either
-            stopped = diagnostics_of(node, spin_until, "controller", lambda s: s.level == Status.ERROR)
-            assert stopped is not None and "safety stop" in stopped.message
+            stopped = diagnostics.first(spin_until, "controller", lambda s: s.level == Status.ERROR)
+            assert "safety stop" in stopped.message
             assert values_of(stopped)["safety stops"] == "1" and values_of(stopped)["held by the simulator"] == "False"
     finally:
         stop(controller, sim)
@@ -59,20 +60,20 @@ def test_a_dead_controller_stops_the_realtime_robot_until_commands_resume(tmp_pa
                                     "wait_for_subscribers": IDENTIFIED_READERS}, domain, tmp_path / "sim.log")
     try:
         with probe_node(domain) as (node, spin_until):
-            executed = []
+            diagnostics, executed = Diagnostics(node), []
             node.create_subscription(TwistStamped, "sim_bridge/executed_cmd_vel", lambda m: executed.append(m),
                                      HISTORY_QOS)
             assert spin_until(lambda: len(executed) > 20, 30.0), "the robot never ran"
             kill(controller)
-            stopped = diagnostics_of(node, spin_until, "sim_bridge", lambda s: "no command for" in s.message)
-            assert stopped is not None and stopped.level == Status.WARN
+            stopped = diagnostics.first(spin_until, "sim_bridge", lambda s: "no command for" in s.message)
+            assert stopped.level == Status.WARN
             assert "the robot is stopped (zero command)" in stopped.message
             assert values_of(stopped)["command timeouts"] == "1"
             count = len(executed)
             controller = start_active_controller(params, domain, tmp_path / "controller2.log")
             assert spin_until(lambda: len(executed) > count + 20, 30.0), "commands did not resume"
-            resumed = diagnostics_of(node, spin_until, "sim_bridge", lambda s: "no command for" not in s.message)
-            assert resumed is not None and values_of(resumed)["command timeouts"] == "1"
+            diagnostics.first(spin_until, "sim_bridge",  # a status after the stop that no longer reports it
+                              lambda s: "no command for" not in s.message and values_of(s)["command timeouts"] == "1")
     finally:
         stop(controller, sim)
     log = (tmp_path / "sim.log").read_text()
