@@ -88,13 +88,16 @@ def test_ctl_pause_stops_learning_and_resume_continues_the_same_run(tmp_path, ca
         assert paused[:2] == (0, "/learner: inactive\n"), "".join(lines) + paused[2]
         last_stored = max(episode for _, episode, _ in RunStore(out).all_episodes())
         os.kill(sim, signal.SIGCONT)
-        paused = status_naming(capsys, domain, "learner", "controller")
-        assert "learner      WARN  inactive: learning paused" in paused
         with probe_node(domain) as (node, spin_until):
             episodes = [last_stored]
             node.create_subscription(Vector3Stamped, "reward", lambda m: episodes.append(int(m.vector.y)),
                                      HISTORY_QOS)
-            assert spin_until(lambda: max(episodes) > last_stored + 4)  # episodes go by, none of them counted
+            # the world runs again: a θ pushed before the pause has taken effect at a step since
+            assert spin_until(lambda: max(episodes) > last_stored + 1)
+            paused = status_naming(capsys, domain, "learner", "controller")
+            assert "learner      WARN  inactive: learning paused" in paused
+            mark = max(episodes)
+            assert spin_until(lambda: max(episodes) > mark + 4)  # episodes go by, none of them counted
         still = status_naming(capsys, domain, "learner", "controller")
         assert policy_version(still) == policy_version(paused)  # nothing pushed
         assert learner_iteration(still) == learner_iteration(paused) < ITERATIONS  # no batch counted
