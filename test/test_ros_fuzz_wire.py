@@ -16,7 +16,7 @@ from test_ros_system import DT_NS, SMALL, offline_run, run_bringup_beside
 
 def bringup_args(out, domain, iterations=3):
     return [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", str(iterations), "--out",
-            str(out), "--domain-id", str(domain), *[a for s in SMALL for a in ("--set", s)]]
+            str(out), "--domain-id", str(domain), "--wait-timeout", "0", *[a for s in SMALL for a in ("--set", s)]]
 
 
 def test_a_malformed_transition_on_the_latched_history_does_not_end_the_run(tmp_path):
@@ -26,7 +26,7 @@ def test_a_malformed_transition_on_the_latched_history_does_not_end_the_run(tmp_
     def plant(node):
         pub = node.create_publisher(Float64MultiArray, "transitions", HISTORY_QOS)
         pub.publish(Float64MultiArray(data=[1.0, 2.0, 3.0]))
-        return lambda: False
+        return lambda: False, lambda: True  # the history reaches every reader whenever it matches
 
     code, output = run_bringup_beside(bringup_args(out, domain), domain, plant)
     assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
@@ -97,7 +97,8 @@ def test_malformed_and_forged_messages_on_every_subscribed_topic_change_nothing_
             while seen:
                 barrage(seen.pop())
             return False
-        return step
+        # every stream has a reader (the recorder reads them all)
+        return step, lambda: all(p.get_subscription_count() >= 1 for p in pubs.values())
 
     code, output = run_bringup_beside(bringup_args(out, domain), domain, fuzz)
     assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
