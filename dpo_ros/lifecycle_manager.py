@@ -36,7 +36,10 @@ def get_state(session: Session, node: str, timeout: float = 10.0) -> str:
 
 
 def change_state(session: Session, node: str, transition: int, timeout: float = 10.0) -> None:
-    request = ChangeState.Request(transition=Transition(id=transition))
+    # By label as well as id: rclpy answers a label the current state has no transition for with success = False,
+    # while an id it has none for raises inside the node's service callback and ends the node (a request resent
+    # or delivered twice would otherwise kill the node it repeats a transition for).
+    request = ChangeState.Request(transition=Transition(id=transition, label=TRANSITION_NAMES[transition]))
     if not session.call(ChangeState, f"{node}/change_state", request, timeout).success:
         state = get_state(session, node)
         if state != GOAL_STATES[transition]:  # else a resent request found the transition done by the first one

@@ -135,3 +135,24 @@ def test_a_restarted_controller_accepts_a_rollback_to_any_version_the_run_execut
             assert np.array_equal(get_theta(node, spin_until), earlier)
     finally:
         stop(proc)
+
+
+def test_a_repeated_lifecycle_transition_is_refused_and_the_node_lives_on(tmp_path):
+    from lifecycle_msgs.msg import Transition
+
+    import pytest
+
+    from dpo_ros.lifecycle_manager import TransitionFailed, change_state, get_state
+    from dpo_ros.ros_client import session
+
+    domain = new_domain()
+    controller = start_active_controller({}, domain, tmp_path / "controller.log")
+    try:
+        with session(domain, "second_manager") as manager:
+            with pytest.raises(TransitionFailed, match="it is active"):  # no configure from active: refused
+                change_state(manager, "/controller", Transition.TRANSITION_CONFIGURE, 60.0)
+            change_state(manager, "/controller", Transition.TRANSITION_ACTIVATE, 60.0)  # done already: counts
+            assert get_state(manager, "/controller", 60.0) == "active" and controller.poll() is None
+    finally:
+        stop(controller)
+    assert "Exception in 'services' callback" not in (tmp_path / "controller.log").read_text()
