@@ -21,7 +21,7 @@ test: setup
 
 STRESS_RUNS ?= 5
 STRESS_HOGS ?= 2
-# Test files to repeat (default: the ROS ones, tools/stress_ros_tests.py ROS_TEST_FILES).
+# Test files to repeat (default: every test file that starts ROS nodes, found by tools/stress_ros_tests.py).
 STRESS_FILES ?=
 
 # The ROS tests STRESS_RUNS times in a row beside STRESS_HOGS busy-loop processes, with each test's failure

@@ -50,3 +50,18 @@ def test_the_hogs_are_killed_when_a_run_is_interrupted(tmp_path, monkeypatch, ca
     assert stress.main(["--runs", "1", "--hogs", "2", "--out", str(tmp_path)]) == 130
     assert len(started) == 2 and all(hog.poll() is not None for hog in started)
     assert "interrupted: the report counts the 0 run(s) that completed" in capsys.readouterr().out
+
+
+def test_the_default_files_are_every_test_file_that_starts_nodes_and_only_those(tmp_path, monkeypatch):
+    monkeypatch.setattr(stress, "ROOT", tmp_path)
+    (tmp_path / "test").mkdir()
+    (tmp_path / "test" / "test_new_ros.py").write_text("import pytest\nfrom ros_harness import probe_node\n")
+    (tmp_path / "test" / "test_smoke.py").write_text('run([exe, str(ROOT / "tools" / "ros_smoke.py")])\n')
+    (tmp_path / "test" / "test_pure.py").write_text('"""Not ros_harness-based."""\nimport numpy\n')
+    assert stress.ros_test_files(tmp_path / "test") == ["test/test_new_ros.py", "test/test_smoke.py"]
+
+
+def test_the_repository_default_covers_every_file_using_the_ros_harness():
+    uses_harness = {f"test/{path.name}" for path in (ROOT / "test").glob("test_*.py")
+                    if "from ros_harness import" in path.read_text()}
+    assert uses_harness and uses_harness <= set(stress.parse_args([]).files)

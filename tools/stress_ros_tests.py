@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -28,8 +29,17 @@ from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-ROS_TEST_FILES = ["test/test_ros_system.py", "test/test_bringup.py", "test/test_ctl.py",
-                  "test/test_robot_adaptation.py", "test/test_show.py", "test/test_ros.py"]
+# A test file starts nodes when it uses the ROS test harness or the smoke script; found, not listed, so a new
+# ROS test file is stressed from the day it lands.
+STARTS_NODES = re.compile(r"^\s*(from|import) ros_harness\b|tools\W+ros_smoke\.py", re.M)
+
+
+def ros_test_files(test_dir: Path = ROOT / "test") -> list[str]:
+    """The test files under ``test_dir`` that start ROS nodes, sorted, as paths relative to the repository."""
+    return [str(path.relative_to(ROOT)) for path in sorted(test_dir.glob("test_*.py"))
+            if STARTS_NODES.search(path.read_text())]
+
+
 # A hog: spin until its deadline; the kernel ends it with SIGKILL if the script dies first (PR_SET_PDEATHSIG).
 HOG = """
 import ctypes, signal, sys, time
@@ -102,7 +112,8 @@ def report(taken: Counter, failed: Counter, seconds: list[float]) -> str:
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("files", nargs="*", default=ROS_TEST_FILES, help="test files (default: the ROS ones)")
+    parser.add_argument("files", nargs="*", default=ros_test_files(),
+                        help="test files (default: every test file that starts ROS nodes)")
     parser.add_argument("--runs", type=int, default=5, help="pytest runs in a row (default 5)")
     parser.add_argument("--hogs", type=int, default=os.cpu_count(), help="busy-loop processes (default: cores)")
     parser.add_argument("--hog-seconds", type=float, default=4 * 3600.0,
