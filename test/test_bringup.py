@@ -107,3 +107,13 @@ def test_the_fault_schedule_reaches_the_sim_as_a_control_step():
     config["seed"] = 0
     sim = node_commands(config, Path("/tmp/run"), "lockstep", 1.0)["sim_bridge"]
     assert "fault_from_step:=600" in sim and "compass_offset_deg:=20.0" in sim  # 3 batches × 4 × 50 steps
+
+
+def test_an_integral_fault_given_with_set_reaches_the_sim_as_a_double():
+    # `--set env.compass_offset_deg=-35` once reached the simulator as an integer parameter, which rclpy refuses
+    # for the double it declares: the simulator exited at start-up.
+    from pathlib import Path
+
+    config = resolve_config("robot-adaptation", "dpo", ["env.compass_offset_deg=-35"])
+    config["seed"] = 0
+    assert "compass_offset_deg:=-35.0" in node_commands(config, Path("/tmp/run"), "lockstep", 1.0)["sim_bridge"]

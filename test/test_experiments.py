@@ -172,3 +172,10 @@ def test_summary_counts_the_model_cells_of_every_update(tmp_path, monkeypatch):
     config["iterations"] = 3
     summary = run_experiment(config, [0, 1], tmp_path, workers=1)["summary"]
     assert summary["model_inaccurate_cells"] == 2 * 3 * 2 and summary["model_failed_cells"] == 1 * 3 * 2
+
+
+def test_set_keeps_a_float_key_a_float_and_an_int_key_an_int():
+    config = resolve_config("robot-adaptation", "dpo", ["env.compass_offset_deg=-35", "batch.episodes=4",
+                                                        "excitation.enabled=false"])
+    assert type(config["env"]["compass_offset_deg"]) is float and config["env"]["compass_offset_deg"] == -35.0
+    assert type(config["batch"]["episodes"]) is int and config["excitation"]["enabled"] is False

@@ -30,7 +30,15 @@ def set_key(config: dict, dotted: str, value: Any) -> None:
         raise ConfigError(f"unknown config key {dotted!r}")
     if isinstance(node[parts[-1]], dict):
         raise ConfigError(f"config key {dotted!r} is a section; set one of its keys: {', '.join(node[parts[-1]])}")
-    node[parts[-1]] = value
+    node[parts[-1]] = _as_type_of(node[parts[-1]], value)
+
+
+def _as_type_of(current: Any, value: Any) -> Any:
+    """YAML reads ``-35`` as an int: for a key whose value is a float it stays a float, so a ROS parameter
+    declared as a double (the simulator's ``compass_offset_deg``) is not handed an integer."""
+    if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
