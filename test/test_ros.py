@@ -2,10 +2,8 @@
 import os
 import subprocess
 import sys
-from pathlib import Path
 
-
-ROOT = Path(__file__).resolve().parents[1]
+from ros_harness import ROOT
 
 
 def test_package_xml_parses_with_catkin_pkg():

@@ -56,12 +56,14 @@ def test_the_default_files_are_every_test_file_that_starts_nodes_and_only_those(
     monkeypatch.setattr(stress, "ROOT", tmp_path)
     (tmp_path / "test").mkdir()
     (tmp_path / "test" / "test_new_ros.py").write_text("import pytest\nfrom ros_harness import probe_node\n")
-    (tmp_path / "test" / "test_smoke.py").write_text('run([exe, str(ROOT / "tools" / "ros_smoke.py")])\n')
+    (tmp_path / "test" / "test_old_ros.py").write_text("import ros_harness\n")
     (tmp_path / "test" / "test_pure.py").write_text('"""Not ros_harness-based."""\nimport numpy\n')
-    assert stress.ros_test_files(tmp_path / "test") == ["test/test_new_ros.py", "test/test_smoke.py"]
+    (tmp_path / "test" / "test_mentions.py").write_text('def test_x():\n    text = "from ros_harness import x"\n')
+    assert stress.ros_test_files(tmp_path / "test") == ["test/test_new_ros.py", "test/test_old_ros.py"]
 
 
-def test_the_repository_default_covers_every_file_using_the_ros_harness():
-    uses_harness = {f"test/{path.name}" for path in (ROOT / "test").glob("test_*.py")
-                    if "from ros_harness import" in path.read_text()}
-    assert uses_harness and uses_harness <= set(stress.parse_args([]).files)
+def test_the_repository_default_holds_the_files_that_start_nodes_and_not_the_others():
+    files = set(stress.parse_args([]).files)
+    assert {"test/test_ros.py", "test/test_ros_system.py", "test/test_ros_excitation.py",
+            "test/test_ros_fuzz_wire.py", "test/test_ros_robot_safety.py", "test/test_bringup.py"} <= files
+    assert not {"test/test_stress_tool.py", "test/test_grid.py", "test/test_guard.py"} & files

@@ -29,9 +29,9 @@ from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-# A test file starts nodes when it uses the ROS test harness or the smoke script; found, not listed, so a new
-# ROS test file is stressed from the day it lands.
-STARTS_NODES = re.compile(r"^\s*(from|import) ros_harness\b|tools\W+ros_smoke\.py", re.M)
+# A test file starts nodes when it imports the ROS test harness at its top level (a mention in a string or a
+# function does not count); found, not listed, so a new ROS test file is stressed from the day it lands.
+STARTS_NODES = re.compile(r"^(from ros_harness import|import ros_harness)\b", re.M)
 
 
 def ros_test_files(test_dir: Path = ROOT / "test") -> list[str]:
