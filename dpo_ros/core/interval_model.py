@@ -16,19 +16,36 @@ from itertools import product
 
 import numpy as np
 
+from . import sorted_intervals
 from .abstract_mdp import AbstractMDP, CellIndex, TaskModel, fictitious_terminal
 from .batch import Batch
 from .grid import StateGrid
-from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, merge_counts, rows_at, same_cell_pairs
+from .pairs import DEFAULT_CHUNK_PAIRS, count_pairs, merge_bounds, rows_at, same_cell_pairs
 from .point_models import cell_or_sample_reward, delta_next
 
 MAX_OUTCOMES = 50_000_000
 
 
 def build_interval_mdp(batch: Batch, grid: StateGrid, task: TaskModel, lipschitz: float,
-                       chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> AbstractMDP:
+                       chunk_pairs: int = DEFAULT_CHUNK_PAIRS, enumerate_pairs: bool = False) -> AbstractMDP:
+    """One-dimensional batches are counted from sorted states (``sorted_intervals.py``) unless they fall
+    outside its conditions or ``enumerate_pairs`` asks for the Σ k² pairs (the tests' and bench's reference)."""
     if lipschitz < 0:
         raise ValueError(f"interval model needs lipschitz >= 0, got {lipschitz}")
+    if not enumerate_pairs and sorted_intervals.applies(batch, task, lipschitz):
+        counted = sorted_intervals.sorted_interval_counts(batch, grid, task, lipschitz)
+    else:
+        counted = _pair_counts(batch, grid, task, lipschitz, chunk_pairs)
+    index, rows, cols, low, high, reward_sum, n_fictitious = counted
+    per_action = index.samples_per_cell[index.sample_cell]
+    return AbstractMDP(cell_ids=index.cell_ids, sample_cell=index.sample_cell,
+                       reward=cell_or_sample_reward(index, reward_sum, per_action), rows=rows, cols=cols,
+                       prob_low=low / per_action[rows], prob_high=high / per_action[rows], interval=True,
+                       n_fictitious=n_fictitious)
+
+
+def _pair_counts(batch: Batch, grid: StateGrid, task: TaskModel, lipschitz: float, chunk_pairs: int):
+    """(index, rows, cols, low counts, high counts, reward_sum, n_fictitious) over every same-cell pair."""
     index = CellIndex(batch, grid, task.own_rewards)
     n, n_cols = len(batch), index.n_cells + 2
     low_parts, high_parts = [], []
@@ -52,16 +69,9 @@ def build_interval_mdp(batch: Batch, grid: StateGrid, task: TaskModel, lipschitz
         if reward_sum is not None:
             np.add.at(reward_sum, j, corner_reward)  # sequential: chunking cannot change the sum (point_models)
         n_fictitious += len(i)
-    rows, cols, high = merge_counts(*(np.concatenate(x) for x in zip(*high_parts)), n_cols)
-    low_rows, low_cols, low_counts = merge_counts(*(np.concatenate(x) for x in zip(*low_parts)), n_cols)
-    keys = rows * n_cols + cols
-    low = np.zeros_like(high)
-    low[np.searchsorted(keys, low_rows * n_cols + low_cols)] = low_counts
-    per_action = index.samples_per_cell[index.sample_cell]
-    return AbstractMDP(cell_ids=index.cell_ids, sample_cell=index.sample_cell,
-                       reward=cell_or_sample_reward(index, reward_sum, per_action), rows=rows, cols=cols,
-                       prob_low=low / per_action[rows], prob_high=high / per_action[rows], interval=True,
-                       n_fictitious=n_fictitious)
+    rows, cols, low, high = merge_bounds(tuple(np.concatenate(x) for x in zip(*high_parts)),
+                                         tuple(np.concatenate(x) for x in zip(*low_parts)), n_cols)
+    return index, rows, cols, low, high, reward_sum, n_fictitious
 
 
 def _box_outcomes(batch, grid, index, task, i, j, lower, upper):

@@ -117,3 +117,14 @@ def merge_counts(rows: np.ndarray, cols: np.ndarray, counts: np.ndarray, n_cols:
     and sort by row then col."""
     keys, inverse = np.unique(rows.astype(np.int64) * n_cols + cols, return_inverse=True)
     return keys // n_cols, keys % n_cols, np.bincount(inverse.ravel(), weights=counts, minlength=len(keys))
+
+
+def merge_bounds(high: tuple, low: tuple, n_cols: int):
+    """(rows, cols, low counts, high counts) of an interval model from its (rows, cols, counts) entries for
+    the upper bound (every successor a box touches) and the lower one (a subset: boxes inside one successor),
+    merged and sorted by row then col; the lower counts are 0 where no box lies inside that successor."""
+    rows, cols, high_counts = merge_counts(*high, n_cols)
+    low_rows, low_cols, low_counts = merge_counts(*low, n_cols)
+    low = np.zeros_like(high_counts)
+    low[np.searchsorted(rows * n_cols + cols, low_rows * n_cols + low_cols)] = low_counts
+    return rows, cols, low, high_counts

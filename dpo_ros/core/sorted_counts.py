@@ -85,25 +85,25 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
     run = np.flatnonzero(q[1:] == q[:-1])  # consecutive (distinct, so non-empty) boundaries of one action
     q, start, length = q[run], start[run], start[run + 1] - start[run]
     ends = (start, start + length - 1)
-    terminal = _constant_on_runs(task.terminal_fn, lambda fn, p: fn(successor(p, q)[:, None]), ends, "terminal_fn")
-    terminal = batch.terminal[q] if terminal is None else terminal.astype(bool)
+    terminal = batch.terminal[q] if task.terminal_fn is None else constant_on_runs(
+        lambda p: task.terminal_fn(successor(p, q)[:, None]), ends, "terminal_fn").astype(bool)
     first = successor(start, q)[:, None]
     succ = index.outcome_ids(first, terminal) if by_grid_cell else index.columns(first, terminal)
     n_cols = grid.n_cells + 1 if by_grid_cell else index.n_cells + 2
     rows, cols, counts = merge_counts(q, succ, length.astype(np.float64), n_cols)
-    reward = _constant_on_runs(task.reward_fn,
-                               lambda fn, p: fn(states[p][:, None], batch.actions[q], successor(p, q)[:, None]),
-                               ends, "reward_fn")
-    reward_sum = None if reward is None else np.bincount(q, weights=reward * length, minlength=n)
+    reward_sum = None
+    if task.reward_fn is not None:
+        reward = constant_on_runs(lambda p: task.reward_fn(states[p][:, None], batch.actions[q], successor(p, q)[:, None]),
+                                  ends, "reward_fn")
+        reward_sum = np.bincount(q, weights=reward * length, minlength=n)
     return index, rows, cols, counts, reward_sum, int(size[cell].sum())
 
 
-def _constant_on_runs(fn, evaluate, ends, name: str):
-    """The task function at each run's first position, checked against its last: a run across a change
-    of value means the declared breaks are wrong, and the counts or rewards would silently be too."""
-    if fn is None:
-        return None
-    at_first, at_last = (np.asarray(evaluate(fn, p)).reshape(-1) for p in ends)
+def constant_on_runs(evaluate, ends, name: str) -> np.ndarray:
+    """``evaluate`` at each run's first position, checked against its last: a run across a change of value
+    means the declared breaks (or the monotonicity the runs rest on) are wrong, and the counts or rewards
+    would silently be too."""
+    at_first, at_last = (np.asarray(evaluate(p)).reshape(-1) for p in ends)
     if not np.array_equal(at_first, at_last):
-        raise ValueError(f"TaskModel.{name} changes value between two declared next_state_breaks")
+        raise ValueError(f"{name} changes value within a run: TaskModel.next_state_breaks do not cover it")
     return at_first
