@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dpo_ros.core import Batch, StateGrid, TaskModel, TransitionModelConfig, build_abstract_mdp, plan
-from dpo_ros.core.pairs import DEFAULT_CHUNK_PAIRS, same_cell_pairs
+from dpo_ros.core.pairs import DEFAULT_CHUNK_PAIRS, same_cell_pairs, unique_keys
 from dpo_ros.core.point_models import build_point_mdp, delta_next, linear_next
 
 from helpers import brute_force_point_mdp, make_mdp, random_batch, table
@@ -380,3 +380,14 @@ def test_own_rewards_give_each_abstract_action_its_sample_reward():
     own = build_point_mdp(hand_batch(), hand_grid(), TaskModel(own_rewards=True)).reward
     np.testing.assert_allclose(cell, [8 / 3, 8 / 3, 8 / 3, -1, -1])
     np.testing.assert_array_equal(own, R)
+
+
+@settings(max_examples=60, deadline=None)
+@given(keys=st.lists(st.integers(-2**40, 2**40), max_size=60), small=st.booleans())
+def test_unique_keys_is_np_unique(keys, small):
+    keys = np.array(keys, np.int64) % 7 if small else np.array(keys, np.int64)  # small: many repeats
+    expect, expect_inverse = np.unique(keys, return_inverse=True)
+    np.testing.assert_array_equal(unique_keys(keys), expect)
+    got, inverse = unique_keys(keys, inverse=True)
+    np.testing.assert_array_equal(got, expect)
+    np.testing.assert_array_equal(inverse, expect_inverse.ravel())

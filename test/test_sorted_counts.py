@@ -40,14 +40,30 @@ def random_cells(rng, n, scale):
                              states + deltas, terminal=rng.random(n) < 0.2)
 
 
-@settings(max_examples=80, deadline=None)
+def near_edges(rng, n, scale, bins):
+    """Continuous changes, and states placed so that each sample's own successor s + Δ lies within a few
+    roundings of a bin edge or a break: where a search that trusted threshold − Δ would miss by one."""
+    edges = np.concatenate([np.arange(bins + 1) * (scale / bins), np.asarray(BREAKS) * scale])
+    deltas = rng.normal(0, 0.5, size=n) * scale
+    target = rng.choice(edges, size=n)
+    for _ in range(3):  # a few ulps either side
+        target = np.where(rng.random(n) < 0.5, np.nextafter(target, np.inf), np.nextafter(target, -np.inf))
+    states = (target - deltas)[:, None]
+    return Batch.from_arrays(states, rng.uniform(0, 1, size=(n, 1)), np.round(rng.normal(size=n), 3),
+                             states + deltas[:, None], terminal=rng.random(n) < 0.2)
+
+
+CELLS = {"lattice": lambda rng, n, scale, bins: random_cells(rng, n, scale), "near edges": near_edges}
+
+
+@settings(max_examples=120, deadline=None)
 @given(seed=st.integers(0, 2**31), n=st.integers(1, 60), bins=st.integers(1, 6), task=st.sampled_from(sorted(TASKS)),
-       by_grid_cell=st.booleans())
-def test_sorted_counts_equal_the_pair_enumeration(seed, n, bins, task, by_grid_cell):
+       by_grid_cell=st.booleans(), cells=st.sampled_from(sorted(CELLS)))
+def test_sorted_counts_equal_the_pair_enumeration(seed, n, bins, task, by_grid_cell, cells):
     rng = np.random.default_rng(seed)
     model = TASKS[task]
     scale = 20.0 if task == "minigolf" else 1.0
-    batch = random_cells(rng, n, scale)
+    batch = CELLS[cells](rng, n, scale, bins)
     grid = StateGrid([bins], [0.0], [scale], sink=True)
     fast = successor_counts(batch, grid, model, delta_next, by_grid_cell=by_grid_cell)
     pairs = successor_counts(batch, grid, model, delta_next, by_grid_cell=by_grid_cell, enumerate_pairs=True)

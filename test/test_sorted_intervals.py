@@ -9,7 +9,7 @@ from dpo_ros.core import Batch, StateGrid, TaskModel
 from dpo_ros.core import sorted_intervals
 from dpo_ros.core.interval_model import build_interval_mdp
 
-from test_sorted_counts import TASKS, random_cells
+from test_sorted_counts import TASKS, near_edges, random_cells
 
 FIELDS = ("cell_ids", "sample_cell", "rows", "cols", "prob_low", "prob_high")
 
@@ -35,12 +35,14 @@ def assert_same_mdp(fast, pairs, fractional_rewards: bool):
 @settings(max_examples=120, deadline=None)
 @given(seed=st.integers(0, 2**31), n=st.integers(1, 60), bins=st.integers(1, 6), task=st.sampled_from(sorted(TASKS)),
        lipschitz=st.one_of(st.sampled_from([0.0, 0.125, 0.25, 0.5, 0.75]), st.floats(0, 0.99)),
-       lattice=st.booleans())
-def test_sorted_interval_bounds_equal_the_pair_enumeration(seed, n, bins, task, lipschitz, lattice):
-    # On a 1/8 lattice with lattice L_Δ many box ends land exactly on bin edges and on the breaks.
+       cells=st.sampled_from(["lattice", "continuous", "near edges"]))
+def test_sorted_interval_bounds_equal_the_pair_enumeration(seed, n, bins, task, lipschitz, cells):
+    # On a 1/8 lattice with lattice L_Δ many box ends land exactly on bin edges and on the breaks; near
+    # edges, each action's own (zero-width) box lies within a few roundings of one.
     rng = np.random.default_rng(seed)
     scale = 20.0 if task == "minigolf" else 1.0
-    batch = (random_cells if lattice else continuous_cells)(rng, n, scale)
+    batch = {"lattice": lambda: random_cells(rng, n, scale), "continuous": lambda: continuous_cells(rng, n, scale),
+             "near edges": lambda: near_edges(rng, n, scale, bins)}[cells]()
     grid = StateGrid([bins], [0.0], [scale], sink=True)
     model = TASKS[task]
     assert sorted_intervals.applies(batch, model, lipschitz)

@@ -1,12 +1,13 @@
-"""The model phase against its previous implementation, same batch, same run: the delta model's pair
-enumeration for one-dimensional states, and the MLE's cvxpy-compiled problems."""
+"""The model phase against its previous implementation, same batch, same run: the delta and interval
+models' pair enumeration for one-dimensional states, and the MLE's cvxpy-compiled problems."""
 from __future__ import annotations
 
 import time
 
 import numpy as np
 
-from ..core import sorted_counts
+from ..core import sorted_counts, sorted_intervals
+from ..core.interval_model import build_interval_mdp
 from ..core.mle_model import solve_mle
 from ..core.point_models import delta_next, successor_counts
 from ..core.transition_models import fictitious_next
@@ -40,6 +41,18 @@ def compare(config: dict, setup, batch, repeats: int) -> dict | None:
         return {"what": "successor counts", "now": "sorted", "before": "pairs",
                 "seconds": {k: v[:2] for k, v in runs.items()},
                 "agreement": f"counts {'identical' if same else 'DIFFER'}, reward sums {rewards}"}
+    if model.name == "interval" and sorted_intervals.applies(batch, task, model.lipschitz):
+        runs = {name: median_seconds(lambda e=e: build_interval_mdp(batch, dpo.grid, task, model.lipschitz,
+                                                                     enumerate_pairs=e), repeats)
+                for name, e in (("sorted", False), ("pairs", True))}
+        now, before = runs["sorted"][2], runs["pairs"][2]
+        same = all(np.array_equal(getattr(now, k), getattr(before, k))
+                   for k in ("rows", "cols", "prob_low", "prob_high"))
+        rewards = "bit-identical" if np.array_equal(now.reward, before.reward) else \
+            f"max |Δ| {np.abs(now.reward - before.reward).max():.1e}"
+        return {"what": "interval bounds", "now": "sorted", "before": "pairs",
+                "seconds": {k: v[:2] for k, v in runs.items()},
+                "agreement": f"bounds {'identical' if same else 'DIFFER'}, rewards {rewards}"}
     if model.name == "mle":
         index, rows, outcomes, counts, _, _ = successor_counts(batch, dpo.grid, task, fictitious_next(model, batch),
                                                                by_grid_cell=True)

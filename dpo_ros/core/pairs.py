@@ -115,8 +115,26 @@ def count_pairs(rows: np.ndarray, cols: np.ndarray, n_cols: int) -> tuple[np.nda
 def merge_counts(rows: np.ndarray, cols: np.ndarray, counts: np.ndarray, n_cols: int):
     """Sum the counts of equal (row, col) entries — a cell split between chunks yields one per chunk —
     and sort by row then col."""
-    keys, inverse = np.unique(rows.astype(np.int64) * n_cols + cols, return_inverse=True)
-    return keys // n_cols, keys % n_cols, np.bincount(inverse.ravel(), weights=counts, minlength=len(keys))
+    keys, inverse = unique_keys(rows.astype(np.int64) * n_cols + cols, inverse=True)
+    return keys // n_cols, keys % n_cols, np.bincount(inverse, weights=counts, minlength=len(keys))
+
+
+def unique_keys(keys: np.ndarray, inverse: bool = False):
+    """np.unique of int64 keys (sorted), optionally with the inverse, by a sort: numpy 2's np.unique takes
+    a hash path for plain integer keys that measured 15× slower on 40 k keys of a Minigolf batch."""
+    if inverse:
+        order = np.argsort(keys, kind="stable")
+        ordered = keys[order]
+    else:
+        ordered = np.sort(keys)
+    new = np.empty(len(ordered), bool)
+    new[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=new[1:])
+    if not inverse:
+        return ordered[new]
+    position = np.empty(len(keys), np.int64)
+    position[order] = np.cumsum(new) - 1
+    return ordered[new], position
 
 
 def merge_bounds(high: tuple, low: tuple, n_cols: int):

@@ -23,7 +23,11 @@ import numpy as np
 from .abstract_mdp import CellIndex, TaskModel
 from .batch import Batch
 from .grid import StateGrid
-from .pairs import merge_counts, ranges
+from .pairs import merge_counts, ranges, unique_keys
+
+# Multiple of the unit roundoff bounding how far the smallest state that passes a threshold lies from
+# threshold − Δ (a few roundings each of the edge's position, of the subtraction and of s + Δ; 64 for margin).
+WINDOW_ROUNDING = 64.0
 
 
 def applies(batch: Batch, task: TaskModel) -> bool:
@@ -44,6 +48,19 @@ def first_true(lo: np.ndarray, hi: np.ndarray, predicate: Callable[[np.ndarray, 
         lo[active] = np.where(true, lo[active], mid + 1)
         active = active[lo[active] < hi[active]]
     return lo
+
+
+def _window(states: np.ndarray, lo: np.ndarray, hi: np.ndarray, below: np.ndarray, above: np.ndarray):
+    """Per query q, the positions [left, right) of [lo[q], hi[q]) — a block of ``states`` sorted in
+    itself — holding the states in [below[q], above[q]]: one binary search per run of queries on the same
+    block, so queries grouped by block take one per block."""
+    left, right = np.empty_like(lo), np.empty_like(lo)
+    runs = np.flatnonzero(np.diff(lo, prepend=-1))
+    for first, last in zip(runs, np.append(runs[1:], len(lo))):
+        start, block = lo[first], states[lo[first]:hi[first]]
+        left[first:last] = start + np.searchsorted(block, below[first:last], side="left")
+        right[first:last] = start + np.searchsorted(block, above[first:last], side="right")
+    return left, right
 
 
 def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_grid_cell: bool = False):
@@ -67,20 +84,32 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
     def coord(p, q):
         return grid.coords(successor(p, q)[:, None])[:, 0]
 
+    def first_past(q, threshold, slack, predicate):
+        """First position of q's cell where s + Δ_q passes ``threshold`` (known within ``slack``), by the
+        exact ``predicate``: a window of the states around threshold − Δ_q, bisected (usually 0–1 rounds)."""
+        guess = threshold - delta[q]
+        slack = WINDOW_ROUNDING * np.finfo(float).eps * (slack + np.abs(threshold) + np.abs(delta[q]) + np.abs(guess))
+        left, right = _window(states, lo[q], hi[q], guess - slack - np.finfo(float).tiny,
+                              guess + slack + np.finfo(float).tiny)
+        return first_true(left, right, predicate)
+
     # Run boundaries of each action: a bin edge wherever the coordinate steps up, and both sides of each break.
-    actions = np.arange(n)
-    first_coord, last_coord = coord(lo, actions), coord(hi - 1, actions)
+    actions = np.argsort(cell, kind="stable")  # grouped by cell, as _window wants its queries
+    first_coord, last_coord = coord(lo[actions], actions), coord(hi[actions] - 1, actions)
     steps = last_coord - first_coord
     q_edge = np.repeat(actions, steps)
     edge = np.repeat(first_coord, steps) + ranges(steps) + 1
-    cuts = [lo, hi, first_true(lo[q_edge], hi[q_edge], lambda p, k: coord(p, q_edge[k]) >= edge[k])]
+    edge_value = grid.low[0] + edge * ((grid.high[0] - grid.low[0]) / grid.bins[0])  # within rounding of the edge
+    cuts = [lo[actions], hi[actions], first_past(q_edge, edge_value, abs(grid.low[0]) + abs(grid.high[0]),
+                               lambda p, k: coord(p, q_edge[k]) >= edge[k])]
     owners = [actions, actions, q_edge]
     for t in task.next_state_breaks or ():
         for strictly in (False, True):
-            past = (lambda p, q: successor(p, q) > t) if strictly else (lambda p, q: successor(p, q) >= t)
-            cuts.append(first_true(lo, hi, past))
+            past = (lambda p, k: successor(p, actions[k]) > t) if strictly else \
+                (lambda p, k: successor(p, actions[k]) >= t)
+            cuts.append(first_past(actions, np.full(n, float(t)), 0.0, past))
             owners.append(actions)
-    keys = np.unique(np.concatenate(owners) * (n + 1) + np.concatenate(cuts))
+    keys = unique_keys(np.concatenate(owners) * (n + 1) + np.concatenate(cuts))
     q, start = keys // (n + 1), keys % (n + 1)
     run = np.flatnonzero(q[1:] == q[:-1])  # consecutive (distinct, so non-empty) boundaries of one action
     q, start, length = q[run], start[run], start[run + 1] - start[run]

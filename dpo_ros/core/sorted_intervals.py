@@ -27,7 +27,7 @@ import numpy as np
 from .abstract_mdp import CellIndex, TaskModel, fictitious_terminal
 from .batch import Batch
 from .grid import StateGrid
-from .pairs import merge_bounds, ranges
+from .pairs import merge_bounds, ranges, unique_keys
 from .sorted_counts import constant_on_runs, first_true
 
 GAP_FACTOR = 64.0  # × u·M / (1 − L_Δ): the closest two distinct states of a cell may be (10 is the bound)
@@ -98,7 +98,7 @@ def sorted_interval_counts(batch: Batch, grid: StateGrid, task: TaskModel, lipsc
                     past = (lambda p, k, t=t: end(p, k) > t) if strictly else (lambda p, k, t=t: end(p, k) >= t)
                     cuts.append(first_true(a, b, past))
                     owners.append(q)
-    keys = np.unique(np.concatenate(owners) * (n + 1) + np.concatenate(cuts))
+    keys = unique_keys(np.concatenate(owners) * (n + 1) + np.concatenate(cuts))
     q, start = keys // (n + 1), keys % (n + 1)
     run = np.flatnonzero(q[1:] == q[:-1])  # consecutive (distinct, so non-empty) boundaries of one action
     q, start, length = q[run], start[run], start[run + 1] - start[run]
@@ -115,7 +115,7 @@ def sorted_interval_counts(batch: Batch, grid: StateGrid, task: TaskModel, lipsc
     ids = grid.ids_from_coords((np.repeat(c_low, span) + ranges(span))[:, None])
     sink_run = np.flatnonzero(any_terminal)
     n_cols = index.n_cells + 2
-    outcome = np.unique(np.concatenate([cell_run, sink_run]) * n_cols
+    outcome = unique_keys(np.concatenate([cell_run, sink_run]) * n_cols
                         + np.concatenate([index.columns_of_ids(ids), np.full(len(sink_run), index.n_cells)]))
     o_run, o_col = outcome // n_cols, outcome % n_cols
     single = np.bincount(o_run, minlength=len(q))[o_run] == 1
