@@ -38,6 +38,13 @@ def test_update_bench_compares_the_model_phase_with_its_previous_implementation(
     for r in golf.values():
         assert r["model_baseline"]["now"] == "sorted" and r["model_baseline"]["before"] == "pairs"
         assert r["model_baseline"]["agreement"] == "counts identical, reward sums bit-identical"
+    assert golf["iteration 0"]["authors_ms"] == 572.0 and "authors_ms" not in golf["iteration 1"]
+    interval = run("minigolf", repeats=1, warmup_updates=1,
+                   overrides=["batch.episodes=30", "dpo.model=interval", "dpo.lipschitz=0.3"])
+    for r in interval.values():
+        assert (r["model_baseline"]["what"], r["model_baseline"]["now"]) == ("interval bounds", "sorted")
+        assert r["model_baseline"]["agreement"] == "bounds identical, rewards bit-identical"
+    assert interval["iteration 0"]["authors_ms"] == 20_900.0
     monkeypatch.setattr(update_timing.os, "sched_getaffinity", lambda pid: {0})  # no parallel-solver run
     mle = run("double-integrator", repeats=1, warmup_updates=0, overrides=["batch.episodes=20", "grid.bins=[3,3]"])
     baseline = mle["iteration 0"]["model_baseline"]

@@ -59,6 +59,17 @@ def _argsort_seconds(n: int, repeats: int) -> float:
 # Per task, the preset each recorded batch is also timed with (same batch, same run): the robot's
 # previous default, the thesis settings.
 COMPARED_PRESET = {"robot-adaptation": "dpo-thesis"}
+# The thesis authors' update times (davide1096/potion, future_master 050933f, update phase only), timed on
+# one idle 2-core machine on 2026-12-17 beside ours (issue 24): (task, model, L_Δ) → {recorded batch: ms}.
+AUTHORS_MS = {("minigolf", "delta", 0.0): {"iteration 0": 572.0, "iteration 20": 279.0},
+              ("minigolf", "interval", 0.3): {"iteration 0": 20_900.0}}
+
+
+def authors_reference(config: dict, batch_name: str):
+    """The authors' figure for this task, model and recorded batch, or None."""
+    dpo = config["dpo"]
+    lipschitz = float(dpo.get("lipschitz", 0.0)) if dpo["model"] == "interval" else 0.0
+    return AUTHORS_MS.get((config["task"], dpo["model"], lipschitz), {}).get(batch_name)
 
 
 def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple = ()) -> dict:
@@ -74,6 +85,13 @@ def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple 
               f"median ms: {phases} | numpy argsort of the same size {r['argsort_same_size_ms']:.2f} ms "
               f"(update / argsort = {r['ratio_to_argsort']:.1f}) | process peak RSS so far {_peak_rss_gb():.2f} GB",
               flush=True)
+        reference = authors_reference(config, name)
+        if reference is not None:
+            r["authors_ms"] = reference
+            print(f"{task} {name}, against the authors' update ({reference:.0f} ms, idle machine, issue 24): ours "
+                  f"{r['median_ms']['total']:.2f} ms wall (×{reference / r['median_ms']['total']:.1f}), "
+                  f"{r['median_ms']['total_cpu']:.2f} ms CPU (×{reference / r['median_ms']['total_cpu']:.1f})",
+                  flush=True)
         baseline = model_baselines.compare(config, setup, batch, repeats)
         if baseline is not None:
             r["model_baseline"] = baseline
