@@ -16,7 +16,7 @@ otherwise.
 """
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -50,6 +50,30 @@ def first_true(lo: np.ndarray, hi: np.ndarray, predicate: Callable[[np.ndarray, 
     return lo
 
 
+class SortedCells(NamedTuple):
+    index: CellIndex
+    states: np.ndarray  # (n,) the batch's states sorted by cell, then value
+    delta: np.ndarray  # (n,) s′ − s of each sample, as delta_next computes it
+    lo: np.ndarray  # (n,) each sample's cell as the positions [lo, hi) of ``states``
+    hi: np.ndarray
+
+
+def sorted_cells(batch: Batch, grid: StateGrid, task: TaskModel) -> SortedCells:
+    index = CellIndex(batch, grid, task.own_rewards)
+    size = index.samples_per_cell.astype(np.int64)
+    lo = (np.cumsum(size) - size)[index.sample_cell]
+    return SortedCells(index, batch.states[np.lexsort((batch.states[:, 0], index.sample_cell)), 0],
+                       (batch.next_states - batch.states)[:, 0], lo, lo + size[index.sample_cell])
+
+
+def runs_between(owners: list, cuts: list, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(owner, start, length) of the runs between each owner's consecutive distinct cut positions (0…n)."""
+    keys = unique_keys(np.concatenate(owners) * (n + 1) + np.concatenate(cuts))
+    q, start = keys // (n + 1), keys % (n + 1)
+    run = np.flatnonzero(q[1:] == q[:-1])  # consecutive (distinct, so non-empty) boundaries of one owner
+    return q[run], start[run], start[run + 1] - start[run]
+
+
 def _window(states: np.ndarray, lo: np.ndarray, hi: np.ndarray, below: np.ndarray, above: np.ndarray):
     """Per query q, the positions [left, right) of [lo[q], hi[q]) — a block of ``states`` sorted in
     itself — holding the states in [below[q], above[q]]: one binary search per run of queries on the same
@@ -68,15 +92,9 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
     if not applies(batch, task):
         raise ValueError("sorted counting needs one state dimension and, with a reward or terminal function, "
                          "TaskModel.next_state_breaks")
-    index = CellIndex(batch, grid, task.own_rewards)
+    index, states, delta, lo, hi = sorted_cells(batch, grid, task)
     n = len(batch)
     cell = index.sample_cell
-    order = np.lexsort((batch.states[:, 0], cell))
-    states = batch.states[order, 0]
-    delta = (batch.next_states - batch.states)[:, 0]  # as delta_next computes it
-    size = index.samples_per_cell.astype(np.int64)
-    lo = (np.cumsum(size) - size)[cell]  # each action's cell as positions [lo, hi) of `states`
-    hi = lo + size[cell]
 
     def successor(p, q):
         return states[p] + delta[q]
@@ -109,10 +127,7 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
                 (lambda p, k: successor(p, actions[k]) >= t)
             cuts.append(first_past(actions, np.full(n, float(t)), 0.0, past))
             owners.append(actions)
-    keys = unique_keys(np.concatenate(owners) * (n + 1) + np.concatenate(cuts))
-    q, start = keys // (n + 1), keys % (n + 1)
-    run = np.flatnonzero(q[1:] == q[:-1])  # consecutive (distinct, so non-empty) boundaries of one action
-    q, start, length = q[run], start[run], start[run + 1] - start[run]
+    q, start, length = runs_between(owners, cuts, n)
     ends = (start, start + length - 1)
     terminal = batch.terminal[q] if task.terminal_fn is None else constant_on_runs(
         lambda p: task.terminal_fn(successor(p, q)[:, None]), ends, "terminal_fn").astype(bool)
@@ -125,7 +140,7 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
         reward = constant_on_runs(lambda p: task.reward_fn(states[p][:, None], batch.actions[q], successor(p, q)[:, None]),
                                   ends, "reward_fn")
         reward_sum = np.bincount(q, weights=reward * length, minlength=n)
-    return index, rows, cols, counts, reward_sum, int(size[cell].sum())
+    return index, rows, cols, counts, reward_sum, int(index.samples_per_cell[cell].sum())
 
 
 def constant_on_runs(evaluate, ends, name: str) -> np.ndarray:

@@ -24,11 +24,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .abstract_mdp import CellIndex, TaskModel, fictitious_terminal
+from .abstract_mdp import TaskModel, fictitious_terminal
 from .batch import Batch
 from .grid import StateGrid
 from .pairs import merge_bounds, ranges, unique_keys
-from .sorted_counts import constant_on_runs, first_true
+from .sorted_counts import constant_on_runs, first_true, runs_between, sorted_cells
 
 GAP_FACTOR = 64.0  # × u·M / (1 − L_Δ): the closest two distinct states of a cell may be (10 is the bound)
 
@@ -59,16 +59,8 @@ def sorted_interval_counts(batch: Batch, grid: StateGrid, task: TaskModel, lipsc
     if not applies(batch, task, lipschitz):
         raise ValueError("sorted interval counting needs one state dimension, lipschitz < 1, states not "
                          "closer than rounding and, with a reward or terminal function, TaskModel.next_state_breaks")
-    index = CellIndex(batch, grid, task.own_rewards)
-    n = len(batch)
-    cell = index.sample_cell
-    order = np.lexsort((batch.states[:, 0], cell))
-    states = batch.states[order, 0]
-    own = batch.states[:, 0]
-    delta = (batch.next_states - batch.states)[:, 0]  # as delta_next computes it
-    size = index.samples_per_cell.astype(np.int64)
-    lo = (np.cumsum(size) - size)[cell]  # each action's cell as positions [lo, hi) of `states`
-    hi = lo + size[cell]
+    index, states, delta, lo, hi = sorted_cells(batch, grid, task)
+    n, own = len(batch), batch.states[:, 0]
 
     def ends(p, q):
         """(lower, upper) box ends of state position p and action q, computed as the enumeration does."""
@@ -98,10 +90,7 @@ def sorted_interval_counts(batch: Batch, grid: StateGrid, task: TaskModel, lipsc
                     past = (lambda p, k, t=t: end(p, k) > t) if strictly else (lambda p, k, t=t: end(p, k) >= t)
                     cuts.append(first_true(a, b, past))
                     owners.append(q)
-    keys = unique_keys(np.concatenate(owners) * (n + 1) + np.concatenate(cuts))
-    q, start = keys // (n + 1), keys % (n + 1)
-    run = np.flatnonzero(q[1:] == q[:-1])  # consecutive (distinct, so non-empty) boundaries of one action
-    q, start, length = q[run], start[run], start[run + 1] - start[run]
+    q, start, length = runs_between(owners, cuts, n)
     run_ends = (start, start + length - 1)
     c_low, c_high = (constant_on_runs(lambda p, side=side: coord(ends(p, q)[side]), run_ends, "box cells")
                      for side in (0, 1))
@@ -128,4 +117,4 @@ def sorted_interval_counts(batch: Batch, grid: StateGrid, task: TaskModel, lipsc
                                                           ends(p, q)[side][:, None])).reshape(-1) for side in (0, 1)))
         reward = constant_on_runs(corner_reward, run_ends, "reward_fn")
         reward_sum = np.bincount(q, weights=reward * length, minlength=n)
-    return index, rows, cols, low, high, reward_sum, int(size[cell].sum())
+    return index, rows, cols, low, high, reward_sum, int(index.samples_per_cell[index.sample_cell].sum())
