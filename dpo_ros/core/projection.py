@@ -39,6 +39,7 @@ import numpy as np
 
 from .pairs import DEFAULT_CHUNK_PAIRS, rows_at, same_cell_pairs
 from .ridge_path import Piece, minimise, solve_piece
+from .sorted_nearest import nearest_in_cell_sorted
 
 # A descent that has not settled after this many pieces keeps its lowest point so far.
 MAX_PIECES = 50
@@ -49,9 +50,12 @@ NEIGHBOURS = 4
 
 
 def nearest_in_cell(query: np.ndarray, actions: np.ndarray, sample_cell: np.ndarray, candidates: np.ndarray,
-                    chunk_pairs: int = DEFAULT_CHUNK_PAIRS) -> np.ndarray:
+                    chunk_pairs: int = DEFAULT_CHUNK_PAIRS, enumerate_pairs: bool = False) -> np.ndarray:
     """For every sample i, the index j of the candidate action of i's cell nearest (Euclidean) to
-    ``query[i]``; ties in distance go to the lowest j. Every cell must hold a candidate."""
+    ``query[i]``; ties in distance go to the lowest j. Every cell must hold a candidate. One-dimensional
+    actions are searched in sorted order (``sorted_nearest.py``, the same answer) unless ``enumerate_pairs``."""
+    if actions.shape[1] == 1 and not enumerate_pairs:
+        return nearest_in_cell_sorted(query, actions, sample_cell, candidates)
     chosen = np.empty(len(query), dtype=np.int64)
     cand_index = np.flatnonzero(candidates)
     for chunk in same_cell_pairs(sample_cell, sample_cell[cand_index], right_index=cand_index,
