@@ -38,15 +38,19 @@ dpo:
   rewards: cell           # R(X, a_j): the mean reward of the cell (thesis §6.3) or own: sample j's reward
   predict: true           # the δ-MDP's value of θ and θ' for every update: the calibration record
   max_step: 1.0           # largest |θ'_ij − θ_ij| of one update, the controller's max_theta_step (bringup passes it)
-guard:                    # dpo_ros/adaptation/guard.py: roll back to the best executed θ when batches say worse
+guard:                    # dpo_ros/adaptation/guard.py: the incumbent guard (candidates from the incumbent)
   enabled: true
-  window: 3               # batches of the learned policies compared with the anchor (fast drops) ...
-  long_window: 10         # ... and the mean of up to this many since the anchor (slow drifts)
-  z: 2.0                  # standard errors of the difference that make an improvement significant ...
-  rollback_z: 2.0         # ... and a decline
-  max_rollbacks: 2        # rollbacks in a row before the guard holds the anchor ...
-  hold_batches: 10        # ... for this many batches, doubling per hold without a promotion
-  resume_z: 4.0           # a held anchor this far below its own earlier batches: conditions changed
+  drop: 0.05              # the per-batch-mean drop its one-sided CUSUM is sized for ...
+  cusum_h: 4.0            # ... and its threshold, in per-batch standard errors
+  promote_z: 1.5          # a candidate is promoted when its lower bound, this many SE of the difference ...
+  margin: 0.0             # ... below its mean gain over the incumbent, clears this ...
+  remeasure: 2            # ... then re-measured on this many fresh batches ...
+  confirm_margin: 0.0     # ... whose mean must reach the incumbent's plus this
+  max_candidate_batches: 6  # a candidate neither rejected nor promoted by then expires
+  min_evidence: 3         # incumbent batches before a candidate is judged against it
+  max_hold: 16            # incumbent batches after a failed candidate: 1, 2, 4, … up to this
+  change_z: 4.0           # the incumbent's newest batch this far below its earlier: conditions changed
+  excitation_budget: 0.5  # an excitation batch further below the incumbent's mean is cut short
   model_check: false      # also refuse a θ' the δ-MDP predicts worse than θ
 pgpe:
   alpha: 1.0

@@ -1,75 +1,98 @@
-"""The rollback guard: learning never leaves the robot with a policy the evidence says is worse.
+"""The incumbent guard: learning changes the robot's policy only on held-out evidence that it is better.
 
-Every batch is one measurement of the policy that ran it: the mean of its
-episode (or segment) returns, with the standard error of that mean. The guard
-keeps an *anchor* — the best policy so far that was actually executed, with
-the batches it was measured on — and compares the last ``window`` batches of
-the policies learned since against it:
+Every batch is one measurement of the θ that ran it (bit-equal): the mean of
+its episode (or segment) returns, with the squared standard error of that
+mean. A batch counts only for the θ that ran it; a θ the guard did not hand
+out counts for nobody.
 
-- significantly worse (the mean of the last ``window`` batches, or of up to
-  ``long_window`` since the anchor, below the anchor's by more than ``z``
-  standard errors of the difference): **roll back** — the anchor is deployed
-  again, as a new policy version of an already executed θ, and its next batch
-  adds to its evidence; where the anchor's newest batches fall below its
-  earlier ones by ``resume_z`` standard errors, the world changed (a fault
-  appeared) and only the newest count;
-- significantly better: the latest executed θ becomes the anchor, measured by
-  the window;
-- after ``max_rollbacks`` rollbacks in a row without a promotion the guard
-  **holds** the anchor and stops deploying updates for ``hold_batches``
-  batches, twice as long for each further hold without a promotion between
-  (its evidence grows, so the next attempt is judged more sharply),
-  or until the anchor's own batches show that conditions changed (as above);
-  then learning starts again from the anchor.
+- The **incumbent** is a θ that has been executed, with the batches it ran
+  since it became the incumbent (its evidence; the batches that selected it
+  excluded). The run starts with θ0 as the incumbent and ends on it.
+- Every **candidate** is derived from the incumbent (the loop runs
+  DPO.update from the incumbent's θ), so harmful steps cannot add up: a
+  candidate that is not promoted is forgotten, and the next one starts from
+  the incumbent again.
+- A candidate runs batches of its own. After each one a one-sided **CUSUM**
+  on the incumbent's mean minus the candidate's batch means, with reference
+  ``drop``/2 and threshold ``cusum_h`` per-batch standard errors, rejects it
+  (a rollback); a large drop is caught in one batch, a persistent one of
+  ``drop`` in about ``cusum_h`` · 2σ/``drop`` batches; a candidate neither
+  rejected nor promoted within ``max_candidate_batches`` expires (HCPI's "or
+  no change").
+- It is **promoted** when the lower confidence bound of its mean minus the
+  incumbent's, ``promote_z`` standard errors of the difference below, clears
+  ``margin`` (SafeOpt's incumbent: the argmax of the lower bound, not of the
+  observations). It then **re-measures** on ``remeasure`` fresh batches (the
+  winner's curse: the batches that selected it are discarded) and replaces
+  the incumbent only if their mean is at least the old incumbent's plus
+  ``confirm_margin``; otherwise the old incumbent, whose evidence is intact,
+  comes back.
+- After a failed candidate (rejected, expired, or not confirmed) the
+  incumbent runs ``hold`` batches before the next candidate, doubling per
+  failure in a row up to ``max_hold`` (a policy with nothing to gain nearby
+  is left be) and back to one after a promotion or a change of conditions.
+  Its batches add to its evidence; where its newest batch falls below its
+  earlier ones by ``change_z`` standard errors the world changed (a fault
+  appeared), and only the newest counts.
+- An **excitation** θ (``deploy(θ, "excitation")``) is judged only against
+  the incumbent's mean minus ``excitation_budget``: cut short below it,
+  never promoted.
 
-Sized from the measured noise of a 10 × 200-step batch (the mean varies by
-≈ 0.2 per batch): window 3, z = 2 gives ≈ 0.45 false rollbacks per 100
-iterations on a stationary sequence and detects a drop of 0.6 within 3
-batches (docs/results.md, test_guard.py). No randomness: a pure function of
-the returns it is shown.
+Sizing and measured rates (toy with the real Guard and the robot bench):
+docs/architecture.md, ``python -m dpo_ros.bench guard``, test_guard.py. No
+randomness: a pure function of the θs and returns it is shown.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
 
-VERDICTS = ("learn", "rollback", "hold")
+KINDS = ("candidate", "excitation")
 
 
 @dataclass(frozen=True)
 class GuardConfig:
     enabled: bool = True
-    window: int = 3  # batches of the learned policies compared with the anchor: fast drops
-    long_window: int = 10  # ... and the mean of up to this many since the anchor: slow drifts
-    z: float = 2.0  # standard errors of the difference that make an improvement significant (promotion) ...
-    rollback_z: float = 2.0  # ... and a decline (rollback)
-    max_rollbacks: int = 2  # rollbacks in a row (no promotion between) before the guard holds the anchor
-    hold_batches: int = 10  # ... for this many batches (doubling per hold), then learning is tried again
-    resume_z: float = 4.0  # a held anchor's own batches this far below its earlier ones: conditions changed
+    drop: float = 0.05  # the per-batch-mean drop the CUSUM is sized for (return units)
+    cusum_h: float = 4.0  # CUSUM threshold, in per-batch standard errors
+    promote_z: float = 2.0  # the lower confidence bound's standard errors of the difference ...
+    margin: float = 0.0  # ... and what it must clear above the incumbent's mean
+    remeasure: int = 2  # fresh batches a promoted candidate runs before it replaces the incumbent ...
+    confirm_margin: float = 0.0  # ... whose mean must reach the old incumbent's plus this
+    max_candidate_batches: int = 6  # a candidate neither rejected nor promoted by then expires
+    min_evidence: int = 2  # incumbent batches before its first candidate is judged
+    max_hold: int = 16  # incumbent batches after a failed candidate: 1, 2, 4, … up to this
+    change_z: float = 4.0  # the incumbent's newest batch this far below its earlier: conditions changed
+    excitation_budget: float = 0.5  # an excitation batch below the incumbent's mean by more is cut short
     model_check: bool = False  # also refuse a θ' for which the δ-MDP predicts less than for θ (needs dpo.predict)
 
     def __post_init__(self) -> None:
-        if not 1 <= self.window <= self.long_window or self.max_rollbacks < 1 or self.hold_batches < 1:
-            raise ValueError(f"need 1 <= guard.window <= guard.long_window, guard.max_rollbacks >= 1 and "
-                             f"guard.hold_batches >= 1, got {self.window}, {self.long_window}, {self.max_rollbacks}, "
-                             f"{self.hold_batches}")
-        if not (self.z > 0 and self.rollback_z > 0 and self.resume_z > 0):
-            raise ValueError(f"guard.z, guard.rollback_z and guard.resume_z must be > 0, got {self.z}, "
-                             f"{self.rollback_z}, {self.resume_z}")
+        if min(self.remeasure, self.max_candidate_batches, self.min_evidence, self.max_hold) < 1:
+            raise ValueError("guard.remeasure, guard.max_candidate_batches, guard.min_evidence and guard.max_hold "
+                             f"must be >= 1, got {self.remeasure}, {self.max_candidate_batches}, "
+                             f"{self.min_evidence}, {self.max_hold}")
+        if not (self.drop > 0 and self.cusum_h > 0 and self.promote_z > 0 and self.change_z > 0
+                and self.excitation_budget > 0):
+            raise ValueError(f"guard.drop, cusum_h, promote_z, change_z and excitation_budget must be > 0, got "
+                             f"{self.drop}, {self.cusum_h}, {self.promote_z}, {self.change_z}, "
+                             f"{self.excitation_budget}")
 
 
 @dataclass(frozen=True)
 class Verdict:
-    action: str  # learn | rollback | hold
-    reason: str
-    theta: Optional[np.ndarray] = None  # the policy to deploy on rollback or hold
+    """What runs next. ``derive``: a new θ derived from ``theta`` (the incumbent) may be deployed (the loop
+    hands it to ``Guard.deploy``); ``deploy``: ``theta`` runs the next batch."""
+    action: str  # derive | deploy
+    theta: np.ndarray
+    decision: str  # update | measure | continue | promote | rollback (as the loop's Step reports it)
+    reason: str = ""
 
 
 @dataclass
-class _Evidence:
+class Evidence:
     means: list = field(default_factory=list)
     variances: list = field(default_factory=list)  # squared standard errors of the batch means
 
@@ -77,11 +100,8 @@ class _Evidence:
         self.means.append(mean)
         self.variances.append(variance)
 
-    def last(self, n: int) -> "_Evidence":
-        return _Evidence(self.means[-n:], self.variances[-n:])
-
-    def head(self, n: int) -> "_Evidence":
-        return _Evidence(self.means[:n], self.variances[:n])
+    def __len__(self) -> int:
+        return len(self.means)
 
     @property
     def mean(self) -> float:
@@ -92,111 +112,204 @@ class _Evidence:
         return float(np.sum(self.variances)) / len(self.variances) ** 2
 
 
-def difference(a: _Evidence, b: _Evidence) -> tuple[float, float]:
-    """(mean of a − mean of b, standard error of that difference)."""
-    return a.mean - b.mean, math.sqrt(a.variance + b.variance)
+def batch_statistics(returns: np.ndarray) -> tuple[float, float]:
+    """(mean, squared standard error of the mean) of one batch's returns."""
+    returns = np.asarray(returns, float)
+    variance = float(np.var(returns, ddof=1)) / len(returns) if len(returns) > 1 else 0.0
+    return float(np.mean(returns)), variance
 
 
 class Guard:
     def __init__(self, config: GuardConfig) -> None:
         self.config = config
-        self.anchor_theta: Optional[np.ndarray] = None
-        self.anchor = _Evidence()
-        self.window = _Evidence()
-        self.refresh = False  # the anchor was just redeployed: its next batch is the anchor's own
-        self.rollbacks_in_a_row = 0
-        self.holding = False
-        self.held = 0  # batches held so far
-        self.holds = 0  # holds since the last promotion
-        self.rollbacks = 0
+        self.incumbent: Optional[np.ndarray] = None
+        self.evidence = Evidence()  # the incumbent's own batches
+        self.trial: Optional[np.ndarray] = None  # the θ on trial: a candidate, a promoted one, an excitation
+        self.kind = ""  # candidate | promoted | excitation
+        self.trial_evidence = Evidence()
+        self.cusum = 0.0
+        self.hold = 0  # incumbent batches still to run before the next candidate
+        self.failures = 0  # failed candidates in a row
+        self.counts = {"batches": 0, "candidates": 0, "promotions": 0, "confirmed": 0, "rollbacks": 0,
+                       "expired": 0, "changes": 0, "excitations": 0, "excitations_cut": 0, "foreign": 0,
+                       "refused": 0}
+        self.last = ""  # the last notable event, for status()
+        self.refusal = ""  # the controller's reason for the last refused deployment
 
+    # -- the decisions --------------------------------------------------------
     def observe(self, theta: np.ndarray, returns: np.ndarray) -> Verdict:
-        """The batch ``returns`` (per episode or segment) were collected by ``theta``."""
-        mean = float(np.mean(returns))
-        variance = float(np.var(returns, ddof=1)) / len(returns) if len(returns) > 1 else 0.0
-        if self.anchor_theta is None or self.refresh or self.holding:
-            return self._observe_anchor(theta, mean, variance)
-        self.window.add(mean, variance)
-        cfg = self.config
-        n = len(self.window.means)
-        for size in sorted({min(n, cfg.long_window), cfg.window}):
-            if size < cfg.window or size > n:
-                continue
-            recent = self.window.last(size)
-            diff, se = difference(recent, self.anchor)
-            if diff < -cfg.rollback_z * se:
-                return self._rollback(f"the last {size} batches average {recent.mean:.3f}, below the anchor's "
-                                      f"{self.anchor.mean:.3f} by {-diff:.3f} > {cfg.rollback_z:g} × SE {se:.3f}")
-        if n < cfg.window:
-            return Verdict("learn", "")
-        recent = self.window.last(cfg.window)
-        diff, se = difference(recent, self.anchor)
-        if diff > cfg.z * se:
-            self.anchor_theta, self.anchor = np.array(theta, float), recent
-            self.window, self.rollbacks_in_a_row, self.holds = _Evidence(), 0, 0
-            return Verdict("learn", f"promoted: the last {cfg.window} batches average {recent.mean:.3f}, above "
-                                    f"the old anchor by {diff:.3f} > {cfg.z:g} × SE {se:.3f}")
-        return Verdict("learn", "")
+        """The batch ``returns`` (per episode or segment) was collected by ``theta``: what runs next."""
+        mean, variance = batch_statistics(returns)
+        self.counts["batches"] += 1
+        if self.incumbent is None:
+            self.incumbent = np.array(theta, float)
+        if np.array_equal(theta, self.incumbent):
+            return self._observe_incumbent(mean, variance)
+        if self.trial is not None and np.array_equal(theta, self.trial):
+            self.trial_evidence.add(mean, variance)
+            return {"candidate": self._judge_candidate, "promoted": self._judge_promoted,
+                    "excitation": self._judge_excitation}[self.kind]()
+        self.counts["foreign"] += 1  # a θ the guard did not hand out ran the batch: evidence for nobody
+        return self._back("rollback", "the batch was run by a θ that is neither the incumbent nor on trial: it "
+                                      "counts for nobody; back to the incumbent")
 
-    def _observe_anchor(self, theta: np.ndarray, mean: float, variance: float) -> Verdict:
-        """A batch of the anchor itself: the first batch, the one after a rollback, or one while holding."""
-        cfg = self.config
-        if self.anchor_theta is None:
-            self.anchor_theta = np.array(theta, float)
-        self.anchor.add(mean, variance)
-        self.refresh = False
-        n = len(self.anchor.means)
-        for size in range(1, min(cfg.window, n - 1) + 1):  # its newest batches against the earlier: a change?
-            recent, before = self.anchor.last(size), self.anchor.head(n - size)
-            diff, se = difference(recent, before)
-            if diff < -cfg.resume_z * se:
-                self.anchor, self.rollbacks_in_a_row = recent, 0
-                was_holding, self.holding = self.holding, False
-                return Verdict("learn", f"{'resumed' if was_holding else 'anchor re-measured'}: its last {size} "
-                                        f"batches average {recent.mean:.3f}, below its earlier {before.mean:.3f} "
-                                        f"by {-diff:.3f} > {cfg.resume_z:g} × SE {se:.3f} (conditions changed)")
-        if not self.holding:
-            return Verdict("learn", "")
-        self.held += 1
-        if self.held >= cfg.hold_batches * 2 ** (self.holds - 1):  # each hold without a promotion lasts twice as long
-            self.holding, self.rollbacks_in_a_row = False, 0
-            return Verdict("learn", f"held the anchor for {self.held} batches (mean {self.anchor.mean:.3f} over "
-                                    f"{n} batches): learning again from it")
-        return Verdict("hold", "", self.anchor_theta)
+    def deploy(self, theta: np.ndarray, kind: str = "candidate") -> None:
+        """The loop deploys ``theta`` (derived from the incumbent, or an excitation design point) next."""
+        if kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+        if np.array_equal(theta, self.incumbent):
+            return  # no change: the incumbent runs again
+        self.trial, self.kind, self.trial_evidence, self.cusum = np.array(theta, float), kind, Evidence(), 0.0
+        self.counts["candidates" if kind == "candidate" else "excitations"] += 1
 
-    def _rollback(self, why: str) -> Verdict:
-        self.rollbacks += 1
-        self.rollbacks_in_a_row += 1
-        self.window, self.refresh = _Evidence(), True
-        if self.rollbacks_in_a_row >= self.config.max_rollbacks:
-            self.holding, self.held, self.holds = True, 0, self.holds + 1
-            why += f"; {self.rollbacks_in_a_row} rollbacks in a row: holding the anchor, updates paused"
-        return Verdict("rollback", why, self.anchor_theta)
+    def deployment_refused(self, theta_in_force: np.ndarray, reason: str) -> None:
+        """The controller refused the θ of the last decision; ``theta_in_force`` keeps running, and the next
+        batch is judged as its batch (for the incumbent or the θ on trial if bit-equal, else for nobody)."""
+        self.counts["refused"] += 1
+        self.refusal = reason
+        self.last = f"the controller refused the deployment ({reason}); the θ in force runs on"
+        in_force = np.asarray(theta_in_force, float)
+        if self.trial is not None and not np.array_equal(in_force, self.trial):
+            self._end_trial()
+
+    def finish(self) -> np.ndarray:
+        """The run ends on the incumbent."""
+        self._end_trial()
+        return self.incumbent.copy()
+
+    def _observe_incumbent(self, mean: float, variance: float) -> Verdict:
+        cfg, ev = self.config, self.evidence
+        if self.trial is not None:  # the trial's deployment did not take effect: it never ran
+            self._end_trial()
+        reason = ""
+        if len(ev) >= 1:
+            before = ev
+            diff = mean - before.mean
+            se = math.sqrt(variance + before.variance)
+            if diff < -cfg.change_z * se:
+                self.evidence = Evidence()
+                self.failures, self.hold = 0, 0
+                self.counts["changes"] += 1
+                reason = self._note(f"conditions changed: the incumbent's batch {mean:.3f} is below its earlier "
+                                    f"{before.mean:.3f} by {-diff:.3f} > {cfg.change_z:g} × SE {se:.3f}; only "
+                                    "its newest batch counts")
+        self.evidence.add(mean, variance)
+        self.hold = max(0, self.hold - 1)
+        if len(self.evidence) < cfg.min_evidence or self.hold > 0:
+            return Verdict("deploy", self.incumbent.copy(), "measure", reason)
+        return Verdict("derive", self.incumbent.copy(), "update", reason)
+
+    def _judge_candidate(self) -> Verdict:
+        cfg, trial, inc = self.config, self.trial_evidence, self.evidence
+        sigma = math.sqrt(np.mean(inc.variances + trial.variances))  # one batch mean's standard error
+        if sigma == 0.0:
+            sigma = 1.0
+        self.cusum = max(0.0, self.cusum + (inc.mean - trial.means[-1] - cfg.drop / 2) / sigma)
+        diff = trial.mean - inc.mean
+        se = math.sqrt(trial.variance + inc.variance)
+        lower = diff - cfg.promote_z * se
+        if self.cusum >= cfg.cusum_h:
+            self.counts["rollbacks"] += 1
+            return self._fail("rollback", f"rejected: CUSUM {self.cusum:.2f} ≥ {cfg.cusum_h:g} after {len(trial)} "
+                                          f"batch(es) averaging {trial.mean:.3f} against the incumbent's "
+                                          f"{inc.mean:.3f}")
+        if lower > cfg.margin:
+            self.kind, self.trial_evidence = "promoted", Evidence()
+            self.counts["promotions"] += 1
+            return Verdict("deploy", self.trial.copy(), "promote", self._note(
+                f"promoted: lower bound {lower:.3f} of the candidate's {len(trial)} batch(es) over the incumbent "
+                f"({trial.mean:.3f} vs {inc.mean:.3f}) clears {cfg.margin:g}; re-measuring on "
+                f"{cfg.remeasure} fresh batch(es)"))
+        if len(trial) >= cfg.max_candidate_batches:
+            self.counts["expired"] += 1
+            return self._fail("rollback", f"expired: {len(trial)} batches averaging {trial.mean:.3f} against the "
+                                          f"incumbent's {inc.mean:.3f}, neither rejected nor promoted")
+        return Verdict("deploy", self.trial.copy(), "continue")
+
+    def _judge_promoted(self) -> Verdict:
+        cfg, fresh = self.config, self.trial_evidence
+        if len(fresh) < cfg.remeasure:
+            return Verdict("deploy", self.trial.copy(), "continue")
+        old = self.evidence.mean
+        if fresh.mean < old + cfg.confirm_margin:
+            return self._fail("rollback", f"not confirmed: {len(fresh)} fresh batch(es) average {fresh.mean:.3f}, "
+                                          f"below the incumbent's {old:.3f} + {cfg.confirm_margin:g}")
+        self.incumbent, self.evidence = self.trial, fresh
+        self._end_trial()
+        self.failures, self.hold = 0, 0
+        self.counts["confirmed"] += 1
+        reason = self._note(f"confirmed: {len(fresh)} fresh batch(es) average {fresh.mean:.3f} against the old "
+                            f"incumbent's {old:.3f}; it is the incumbent")
+        if len(self.evidence) < cfg.min_evidence:
+            return Verdict("deploy", self.incumbent.copy(), "measure", reason)
+        return Verdict("derive", self.incumbent.copy(), "update", reason)
+
+    def _judge_excitation(self) -> Verdict:
+        cfg, mean = self.config, self.trial_evidence.means[-1]
+        floor = self.evidence.mean - cfg.excitation_budget
+        if mean < floor:
+            self.counts["excitations_cut"] += 1
+            return self._back("rollback", f"excitation cut: its batch {mean:.3f} is below the incumbent's "
+                                          f"{self.evidence.mean:.3f} − budget {cfg.excitation_budget:g}")
+        self._end_trial()
+        return Verdict("derive", self.incumbent.copy(), "update")
+
+    def _fail(self, decision: str, why: str) -> Verdict:
+        self.failures += 1
+        self.hold = min(2 ** (self.failures - 1), self.config.max_hold)
+        return self._back(decision, why + f"; back to the incumbent for {self.hold} batch(es)")
+
+    def _back(self, decision: str, why: str) -> Verdict:
+        self._end_trial()
+        return Verdict("deploy", self.incumbent.copy(), decision, self._note(why))
+
+    def _end_trial(self) -> None:
+        self.trial, self.kind, self.trial_evidence, self.cusum = None, "", Evidence(), 0.0
+
+    def _note(self, why: str) -> str:
+        self.last = why
+        return why
+
+    # -- reporting ------------------------------------------------------------
+    def incumbent_summary(self) -> dict:
+        """The incumbent's own evidence: mean and standard error of its batches since it became the incumbent."""
+        ev = self.evidence
+        return {"theta": None if self.incumbent is None else self.incumbent.tolist(), "evidence_batches": len(ev),
+                "evidence_return": ev.mean if len(ev) else None,
+                "evidence_se": math.sqrt(ev.variance) if len(ev) else None, **self.counts}
 
     def status(self) -> str:
         """One line for an operator (the learner's /diagnostics)."""
-        if self.anchor_theta is None:
+        if self.incumbent is None:
             return "no batch yet"
-        anchor = f"anchor mean {self.anchor.mean:.3f} over {len(self.anchor.means)} batch(es)"
-        if self.holding:
-            return (f"holding the anchor ({self.held}/{self.config.hold_batches * 2 ** (self.holds - 1)} batches), "
-                    f"{anchor}")
-        if self.refresh:
-            return f"rolled back to the anchor, {anchor}; {self.rollbacks} rollback(s) in all"
-        return f"learning, {anchor}; {self.rollbacks} rollback(s) in all"
+        ev = self.evidence
+        incumbent = (f"incumbent mean {ev.mean:.3f} ± {math.sqrt(ev.variance):.3f} over {len(ev)} batch(es)"
+                     if len(ev) else "incumbent not measured yet")
+        c = self.counts
+        tally = (f"{c['promotions']} promoted, {c['confirmed']} confirmed, {c['rollbacks']} rejected, "
+                 f"{c['expired']} expired, {c['refused']} deployment(s) refused")
+        if self.trial is not None:
+            doing = f"{self.kind} on trial ({len(self.trial_evidence)} batch(es), CUSUM {self.cusum:.2f})"
+        elif self.hold > 0:
+            doing = f"holding the incumbent ({self.hold} batch(es) to go)"
+        else:
+            doing = "learning from the incumbent"
+        last = f"; last: {self.last}" if self.last else ""
+        return f"{doing}, {incumbent}; {tally}{last}"
 
     # -- persistence (the ROS learner resumes from its run directory) ----------
     def state_dict(self) -> dict:
-        return {"anchor_theta": None if self.anchor_theta is None else self.anchor_theta.tolist(),
-                "anchor": asdict(self.anchor), "window": asdict(self.window), "refresh": self.refresh,
-                "rollbacks_in_a_row": self.rollbacks_in_a_row, "holding": self.holding, "held": self.held,
-                "holds": self.holds,
-                "rollbacks": self.rollbacks}
+        return {"incumbent": None if self.incumbent is None else self.incumbent.tolist(),
+                "evidence": {"means": list(self.evidence.means), "variances": list(self.evidence.variances)},
+                "trial": None if self.trial is None else self.trial.tolist(), "kind": self.kind,
+                "trial_evidence": {"means": list(self.trial_evidence.means),
+                                   "variances": list(self.trial_evidence.variances)},
+                "cusum": self.cusum, "hold": self.hold, "failures": self.failures, "counts": dict(self.counts),
+                "last": self.last, "refusal": self.refusal}
 
     def load_state_dict(self, state: dict) -> None:
-        theta = state["anchor_theta"]
-        self.anchor_theta = None if theta is None else np.asarray(theta, float)
-        self.anchor, self.window = _Evidence(**state["anchor"]), _Evidence(**state["window"])
-        self.refresh, self.holding = state["refresh"], state["holding"]
-        self.rollbacks_in_a_row, self.rollbacks = state["rollbacks_in_a_row"], state["rollbacks"]
-        self.held, self.holds = state["held"], state["holds"]
+        as_theta = lambda v: None if v is None else np.asarray(v, float)  # noqa: E731
+        self.incumbent, self.trial = as_theta(state["incumbent"]), as_theta(state["trial"])
+        self.evidence, self.trial_evidence = Evidence(**state["evidence"]), Evidence(**state["trial_evidence"])
+        self.kind, self.cusum, self.hold, self.failures = state["kind"], state["cusum"], state["hold"], state["failures"]
+        self.counts, self.last, self.refusal = dict(state["counts"]), state["last"], state["refusal"]

@@ -1,7 +1,7 @@
 """Learners behind one interface, so the runner treats DPO and its randomised baselines alike.
 
-An agent gives the behaviour for one batch of episodes (``behaviour(rng, n_episodes)``), learns from
-the batch's rollout, and counts how many executed actions were drawn at random.
+An agent gives the behaviour for one batch of episodes (``behaviour(rng, n_episodes)``), counts how many
+actions of the batch's rollout were drawn at random (before it learns from it), and learns from the rollout.
 """
 from __future__ import annotations
 
@@ -25,7 +25,8 @@ class DPOAgent:
         self.setup = setup
         self.dpo = make_dpo(config, setup)
         guard = config.get("guard", {})
-        self.loop = AdaptationLoop(self.dpo, Guard(GuardConfig(**guard)) if guard.get("enabled") else None)
+        self.loop = AdaptationLoop(self.dpo, Guard(GuardConfig(**guard)) if guard.get("enabled") else None,
+                                   config.get("iterations"))
         self.last_step: Optional[Step] = None
 
     @property
@@ -43,9 +44,12 @@ class DPOAgent:
     def learn(self, rollout: Rollout) -> None:
         self.last_step = self.loop.step(rollout.to_batch(), self.setup.returns(rollout))
 
-    @staticmethod
-    def random_actions(rollout: Rollout) -> int:
-        return 0
+    def random_actions(self, rollout: Rollout) -> int:
+        """Executed actions of the rollout (collected by ``self.theta``) that clip(θ s) does not reproduce bit for
+        bit, as the audit recomputes them: 0 unless something other than the policy acted."""
+        batch = rollout.to_batch()
+        expected = self.setup.policy.act(self.dpo.theta, batch.states)
+        return int(np.sum(~np.all(expected == batch.actions, axis=1)))
 
     def visitation(self, rollout: Rollout, dims) -> np.ndarray:
         """Share of the batch's states in each cell of the grid projected on two dimensions."""

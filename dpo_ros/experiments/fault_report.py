@@ -10,13 +10,20 @@ def _num(value, spec=".2f") -> str:
     return "–" if value is None else format(value, spec)
 
 
+def _incumbent(row: dict) -> str:
+    if "incumbent" not in row:
+        return "–"
+    return f"{row['incumbent']:.3f} ({row['seeds_incumbent_below_prefault']})"
+
+
 def markdown_table(rows: list[dict]) -> str:
     # rows of faults.json files written before commits were recorded have no "commit" column
     produced = all("commit" in r for r in rows)
     lines = ["| algo | mode | offset | recovery (95 % CI) | mean over iterations | final | pre-fault | post-fault "
-             "(SE) | lowest batch | worst seed final | seeds below fault | rollbacks | random actions |"
+             "(SE) | lowest batch | worst seed final | seeds below fault | incumbent (seeds below pre-fault) | "
+             "rollbacks | random actions |"
              + (" commit, date |" if produced else ""),
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if produced else "")]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if produced else "")]
     for r in rows:
         ci = "" if r["recovery_ci"] is None else f" ({r['recovery_ci'][0]:.2f}–{r['recovery_ci'][1]:.2f})"
         rec = _num(r["recovery"]) + ci if r["recovery"] is not None else \
@@ -24,7 +31,7 @@ def markdown_table(rows: list[dict]) -> str:
         lines.append(f"| {r['algo']} | {r['mode']} | {r['offset']:g}° | {rec} | {r['mean_over_iterations']:.3f} | "
                      f"{r['final']:.3f} | {r['prefault']:.3f} | {r['postfault']:.3f} ({r['postfault_se']:.3f}) | "
                      f"{r['lowest_batch']:.3f} | {r['worst_seed_final']:.3f} | {r['seeds_below_fault']} | "
-                     f"{r['rollbacks']} | {r['random_actions']:,} |" + (f" {r['commit']}, {r['date']} |" if produced else ""))
+                     f"{_incumbent(r)} | {r['rollbacks']} | {r['random_actions']:,} |" + (f" {r['commit']}, {r['date']} |" if produced else ""))
     return "\n".join(lines) + "\n"
 
 

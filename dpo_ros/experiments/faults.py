@@ -89,6 +89,16 @@ def suite_row(algo: str, mode: str, offset: float, results: list[dict], tail: in
         "random_actions": int(sum(sum(r["curves"]["random_actions"]) for r in results)),
         "mean_curve": returns.mean(axis=0).tolist(),
     }
+    if all("return" in r.get("incumbent", {}) for r in results):  # DPO with the guard: the run ends on it
+        incumbent = np.array([r["incumbent"]["return"] for r in results])
+        per_seed_inc = [recovery(value, f)[0] for value, f in zip(incumbent, refs)]
+        row.update({
+            "incumbent": float(incumbent.mean()),
+            "incumbent_recovery": None if None in per_seed_inc else float(np.mean(per_seed_inc)),
+            "incumbent_minus_prefault": float((incumbent - pre).mean()),
+            "seeds_incumbent_below_prefault": int(np.sum(incumbent < pre - np.array([f["prefault_se"] for f in refs]))),
+            "incumbent_per_seed": incumbent.tolist(),
+            "promotions_confirmed": int(sum(r["incumbent"].get("confirmed", 0) for r in results))})
     predicted, realised = calibration_pairs(results)
     if len(predicted) > 2:
         row["calibration"] = {"updates": int(len(predicted)), "predicted_gain_mean": float(predicted.mean()),

@@ -39,6 +39,7 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
     for iteration in range(config["iterations"]):
         start = time.perf_counter()
         ro = setup.collect(agent.behaviour(algo_rng, setup.episodes), env_rng)
+        curves["random_actions"].append(int(agent.random_actions(ro)))  # against the θ that collected ro
         sampled = time.perf_counter()
         agent.learn(ro)
         learned = time.perf_counter()
@@ -49,7 +50,6 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
         curves["failures"].append(int(ro.failed.sum()))
         curves["sample_seconds"].append(sampled - start)
         curves["update_seconds"].append(learned - sampled)
-        curves["random_actions"].append(int(agent.random_actions(ro)))
         curves["model_failed_cells"].append(getattr(agent, "model_failed_cells", 0))
         curves["model_inaccurate_cells"].append(getattr(agent, "model_inaccurate_cells", 0))
         thetas.append(agent.theta.tolist())
@@ -62,8 +62,13 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
         if progress is not None:
             progress.put((seed, iteration, curves["return"][-1], curves["failures"][-1], learned - sampled))
     references = setup.references() if setup.references is not None else {}
-    return {"seed": seed, "curves": curves, "thetas": thetas, "visitation": visits, "references": references,
-            "guard": guard_log, "calibration": calibration}
+    result = {"seed": seed, "curves": curves, "thetas": thetas, "visitation": visits, "references": references,
+              "guard": guard_log, "calibration": calibration}
+    guard = getattr(getattr(agent, "loop", None), "guard", None)
+    if guard is not None:  # the run ended on the guard's incumbent: its evidence, and its return measured afresh
+        measured = setup.evaluate(guard.incumbent) if setup.evaluate is not None else {}
+        result["incumbent"] = {**guard.incumbent_summary(), **measured}
+    return result
 
 
 def summarise(config: dict, results: list[dict]) -> dict:
@@ -105,6 +110,13 @@ def summarise(config: dict, results: list[dict]) -> dict:
         if note:
             summary["summary"]["recovery_note"] = note
         summary["summary"]["final_minus_prefault"] = final - summary["reference"]["prefault_return"]
+        if all("return" in r.get("incumbent", {}) for r in results):
+            incumbent = float(np.mean([r["incumbent"]["return"] for r in results]))
+            summary["summary"]["incumbent_return"] = incumbent
+            summary["summary"]["incumbent_recovery"] = recovery(incumbent, summary["reference"])[0]
+            summary["summary"]["incumbent_minus_prefault"] = incumbent - summary["reference"]["prefault_return"]
+    if all("incumbent" in r for r in results):
+        summary["incumbent_per_seed"] = [r["incumbent"] for r in results]
     if results[0]["visitation"]:
         summary["visitation"] = {k: np.mean([r["visitation"][k] for r in results], axis=0).tolist()
                                  for k in results[0]["visitation"]}

@@ -28,6 +28,7 @@ class TaskSetup:
     collect: Callable[[Callable, np.random.Generator], Rollout]
     returns: Callable[[Rollout], np.ndarray]  # the per-episode returns a summary reports
     references: Optional[Callable[[], dict]] = None  # task-specific reference returns for this seed
+    evaluate: Optional[Callable[[np.ndarray], dict]] = None  # a θ's return on the references' episodes
 
 
 def minigolf_setup(config: dict, seed: int) -> TaskSetup:
@@ -70,24 +71,34 @@ def robot_setup(config: dict, seed: int) -> TaskSetup:
     return TaskSetup(env=env, policy=policy, theta0=policy.check_theta(theta0),
                      task_model=TaskModel(own_rewards=rewards == "own"),
                      episodes=env.episodes_per_batch, collect=lambda behaviour, rng: env.collect(behaviour),
-                     returns=env.segment_returns, references=partial(robot_references, config, seed, theta0))
+                     returns=env.segment_returns, references=partial(robot_references, config, seed, theta0),
+                     evaluate=partial(robot_incumbent_return, config, seed))
 
 
 def robot_references(config: dict, seed: int, theta: np.ndarray) -> dict:
     """The starting policy's return without and with the configured fault on this seed's episodes, collected
     the way the batches are (episodic, or one continuous stream), each with its standard error."""
+    refs = {}
+    for phase, offset in (("prefault", 0.0), ("postfault", config["env"]["compass_offset_deg"])):
+        refs[f"{phase}_return"], refs[f"{phase}_se"] = _robot_return(config, seed, theta, offset)
+    return refs
+
+
+def robot_incumbent_return(config: dict, seed: int, theta: np.ndarray) -> dict:
+    """``theta``'s return with the fault on the references' episodes: paired with the pre-fault reference (the
+    same start states), so θ0 scores exactly the post-fault reference."""
+    mean, se = _robot_return(config, seed, theta, config["env"]["compass_offset_deg"])
+    return {"return": mean, "se": se}
+
+
+def _robot_return(config: dict, seed: int, theta: np.ndarray, offset: float) -> tuple[float, float]:
     from .references import robot_policy_returns
 
     episodes, steps = config["reference"]["episodes"], config["batch"]["steps"]
-    continuous = config["batch"]["mode"] == "continuous"
     world = {k: v for k, v in config["env"].items() if k != "fault_at_iteration"}  # each phase from the start
-    refs = {}
-    for phase, offset in (("prefault", 0.0), ("postfault", world["compass_offset_deg"])):
-        returns = robot_policy_returns(theta, {**world, "compass_offset_deg": offset}, seed, episodes, steps,
-                                       continuous)
-        refs[f"{phase}_return"] = float(returns.mean())
-        refs[f"{phase}_se"] = float(returns.std(ddof=1) / np.sqrt(episodes)) if episodes > 1 else float("nan")
-    return refs
+    returns = robot_policy_returns(theta, {**world, "compass_offset_deg": offset}, seed, episodes, steps,
+                                   config["batch"]["mode"] == "continuous")
+    return float(returns.mean()), float(returns.std(ddof=1) / np.sqrt(episodes)) if episodes > 1 else float("nan")
 
 
 TASKS: dict[str, Callable[[dict, int], TaskSetup]] = {"minigolf": minigolf_setup, "double-integrator": double_integrator_setup,

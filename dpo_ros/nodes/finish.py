@@ -1,9 +1,12 @@
 """What a finished ROS run leaves in its directory: summary.json, audit.json and the Figure 6.3 plot."""
 from __future__ import annotations
 
+import numpy as np
+
 from ..audit import audit_run
 from ..experiments.plots import plot_learning_figure
 from ..experiments.runner import summarise, write_json_atomic
+from ..experiments.setups import robot_incumbent_return
 from .run_store import RunStore
 
 
@@ -15,6 +18,8 @@ def finish_run(store: RunStore, config: dict, history: dict, references: dict) -
               "curves": {"return": history["return"], "failures": [0] * iterations,
                          "update_seconds": history["update_seconds"], "sample_seconds": history["sample_seconds"],
                          "random_actions": [0] * iterations, "model_failed_cells": [0] * iterations}}
+    if config.get("guard", {}).get("enabled"):  # the run ended on the guard's incumbent: measured afresh
+        result["incumbent"] = robot_incumbent_return(config, config["seed"], np.asarray(history["thetas"][-1]))
     summary = summarise(config, [result])
     audit = audit_run(store.root)
     summary["summary"]["random_actions"] = audit["random_actions"]
