@@ -1,105 +1,273 @@
-"""The rollback guard: sized from the measured batch noise, it rolls back harmful θ and leaves a stationary one be."""
+"""The incumbent guard: candidates from the incumbent, a one-sided sequential test, promotion on a lower bound and
+a fresh re-measure, evidence only for the θ that ran the batch."""
 import numpy as np
 import pytest
 
 from dpo_ros.adaptation import AdaptationLoop, Guard, GuardConfig
+from dpo_ros.adaptation.guard import batch_statistics
+from dpo_ros.bench.guard_rates import EPISODE_SD, toy_rates, toy_run
 
-SD = 0.63  # per-episode spread: a 10-episode batch mean varies by ≈ 0.2, as measured on the robot
-
-
-def batch(rng, mean):
-    return rng.normal(mean, SD, 10)
-
-
-def drive(guard, levels, rng):
-    """Feed batches; θ is the iteration count, the anchor's θ is what a rollback returns. Returns verdicts."""
-    theta, out = np.zeros(1), []
-    for t, level in enumerate(levels):
-        v = guard.observe(theta, batch(rng, level(theta)))
-        out.append(v)
-        theta = v.theta if v.action != "learn" else np.array([t + 1.0])
-    return out
+DEFAULT = GuardConfig()
+DRIFT_BOUND = 0.05  # the stated bound on the incumbent's loss (the drop the CUSUM is sized for)
 
 
-def test_a_planted_harmful_theta_is_rolled_back_within_three_batches():
-    # θ0 scores 0, every learned θ scores −1.5 (the compass columns rotated a further 30° drop the robot's
-    # return by more than that): the first window of 3 batches must call for the rollback, to θ0.
-    for seed in range(20):
-        verdicts = drive(Guard(GuardConfig()), [harmful] * 6,
-                         np.random.default_rng(seed))
-        first = next(i for i, v in enumerate(verdicts) if v.action == "rollback")
-        assert first <= 3 and np.array_equal(verdicts[first].theta, [0.0])
+def batch(mean, spread=0.6):
+    """Ten returns with exactly this mean and squared standard error spread²/9 (deterministic)."""
+    return mean + spread * np.tile([-1.0, 1.0], 5)
 
 
-def test_a_stationary_sequence_triggers_few_false_rollbacks():
-    # Every θ as good as θ0: stated rate ≈ 0.75 false rollbacks per 100 iterations (docs/results.md).
-    counts = [sum(v.action == "rollback" for v in drive(Guard(GuardConfig()), [lambda th: 0.0] * 100,
-                                                         np.random.default_rng(seed)))
-              for seed in range(200)]
-    assert np.mean(counts) < 1.2
+def started(config=DEFAULT, level=0.0):
+    """A guard that measured θ0 for min_evidence batches and asks for a candidate."""
+    guard, theta0 = Guard(config), np.zeros(1)
+    for _ in range(config.min_evidence - 1):
+        assert guard.observe(theta0, batch(level)).decision == "measure"
+    assert guard.observe(theta0, batch(level)).action == "derive"
+    return guard, theta0
 
 
-def harmful(th):
-    return 0.0 if th[0] == 0 else -1.5
+def test_small_harmful_candidates_cannot_add_up():
+    # Each candidate 0.01 worse than the incumbent it is derived from: derived from the current θ, 100 batches of
+    # updates would lose up to 1.0; from the incumbent, only false promotions lose, 0.01 each.
+    worst = [toy_run(DEFAULT, lambda rng: -0.01, seed).worst_drift for seed in range(300)]
+    assert min(worst) > -DRIFT_BOUND
+    assert np.mean(worst) > -0.01
 
 
-def test_repeated_rollbacks_hold_the_anchor_for_hold_batches_then_learning_is_tried_again():
-    guard = Guard(GuardConfig(hold_batches=10))
-    actions = [v.action for v in drive(guard, [harmful] * 40, np.random.default_rng(3))]
-    second = [i for i, a in enumerate(actions) if a == "rollback"][1]
-    # the anchor runs the 10 batches after the second rollback; the tenth lets learning start again
-    assert actions[second + 1:second + 10] == ["hold"] * 9 and actions[second + 10] == "learn"
-    assert actions.count("rollback") >= 3  # the next attempt fails as well and is rolled back
+def test_the_measured_rates_on_neutral_candidates():
+    # The rates docs/architecture.md states (300 fixed seeds × 100 batches).
+    rates = toy_rates(DEFAULT, lambda rng: 0.0)
+    assert rates["promoted_per_candidate"] < 0.12  # false promotions
+    assert rates["rejected_per_candidate"] < 0.25  # false rollbacks
 
 
-def test_a_held_anchor_resumes_at_once_when_conditions_change():
-    guard, rng, theta = Guard(GuardConfig(hold_batches=50)), np.random.default_rng(3), np.zeros(1)
-    actions = [v.action for v in drive(guard, [harmful] * 15, rng)]
-    assert actions.count("rollback") == 2 and actions[-1] == "hold" and guard.holding
-    # the world changes (a fault appears): the held anchor's own batches drop, and learning resumes
-    after = [guard.observe(theta, batch(rng, -3.0)) for _ in range(3)]
-    assert any("conditions changed" in v.reason for v in after) and not guard.holding
-    assert guard.anchor.mean < -2.0  # the anchor is measured afresh under the new conditions
+def test_a_large_drop_is_rejected_on_the_candidates_first_batch():
+    guard, theta0 = started()
+    guard.deploy(np.ones(1))
+    verdict = guard.observe(np.ones(1), batch(-1.5))
+    assert verdict.decision == "rollback" and verdict.reason.startswith("rejected: CUSUM")
+    np.testing.assert_array_equal(verdict.theta, theta0)
+
+
+def test_a_persistent_loss_accumulates_in_the_sequential_test():
+    # A loss of 0.4 per batch (2 SE of one batch mean) is rejected by the CUSUM within three batches,
+    # though no single batch is alarming on its own.
+    guard, _ = started()
+    guard.deploy(np.ones(1))
+    decisions = [guard.observe(np.ones(1), batch(-0.4)).decision for _ in range(3)]
+    assert decisions[:2] == ["continue", "continue"] and decisions[2] == "rollback"
+
+
+def test_candidates_are_rejected_or_expire_and_the_incumbent_holds_longer_after_each_failure():
+    guard, theta0 = started(GuardConfig(max_hold=4))
+    gaps = []
+    for k in range(1, 6):
+        guard.deploy(np.full(1, k))
+        assert guard.observe(np.full(1, k), batch(-1.5)).decision == "rollback"
+        n = 1
+        while guard.observe(theta0, batch(0.0)).action != "derive":
+            n += 1
+        gaps.append(n)
+    assert gaps == [1, 2, 4, 4, 4]  # doubling per failure in a row, up to max_hold
+
+
+def test_a_promotion_is_re_measured_on_fresh_batches_and_refused_when_they_fall_short():
+    guard, theta0 = started()
+    before = list(guard.evidence.means)
+    guard.deploy(np.ones(1))
+    assert guard.observe(np.ones(1), batch(1.0)).decision == "promote"  # a lucky batch selects it
+    assert guard.observe(np.ones(1), batch(-0.1)).decision == "continue"
+    verdict = guard.observe(np.ones(1), batch(-0.1))  # its fresh batches: below the incumbent
+    assert verdict.decision == "rollback" and verdict.reason.startswith("not confirmed")
+    np.testing.assert_array_equal(guard.incumbent, theta0)
+    assert guard.evidence.means == before  # the incumbent's evidence is intact and has none of the candidate's
+
+
+def test_a_confirmed_promotion_counts_only_its_fresh_batches_and_resets_the_backoff():
+    guard, theta0 = started()
+    guard.deploy(np.full(1, 9.0))
+    guard.observe(np.full(1, 9.0), batch(-1.5))  # a failure: the incumbent holds for a batch
+    assert guard.failures == 1 and guard.observe(theta0, batch(0.0)).action == "derive"
+    guard.deploy(np.ones(1))
+    assert guard.observe(np.ones(1), batch(2.0)).decision == "promote"
+    guard.observe(np.ones(1), batch(0.5))
+    verdict = guard.observe(np.ones(1), batch(0.7))
+    assert verdict.reason.startswith("confirmed")
+    np.testing.assert_array_equal(guard.incumbent, np.ones(1))
+    assert guard.evidence.means == [0.5, 0.7] and guard.failures == 0 and guard.hold == 0
+    for _ in range(DEFAULT.min_evidence - DEFAULT.remeasure):  # measured up to min_evidence, no hold
+        verdict = guard.observe(np.ones(1), batch(0.6))
+    assert verdict.action == "derive"
+
+
+def test_promotion_needs_the_lower_bound_to_clear_the_margin():
+    # Incumbent: 3 batches at 0, squared SE 0.04 each; a candidate batch at 0.5 with squared SE 0.04:
+    # difference 0.5, SE √(0.04 + 0.04/3) = 0.231; the lower bound is 0.154 at z = 1.5 and −0.42 at z = 4.
+    spread = 0.6  # batch() gives squared SE spread² · 10/9 / 10
+    assert batch_statistics(batch(0.0, spread))[1] == pytest.approx(0.04)
+    for z, decision in ((1.5, "promote"), (4.0, "continue")):
+        guard, _ = started(GuardConfig(promote_z=z, change_z=4.0))
+        guard.deploy(np.ones(1))
+        assert guard.observe(np.ones(1), batch(0.5)).decision == decision
+    guard, _ = started(GuardConfig(promote_z=1.5, margin=0.2))
+    guard.deploy(np.ones(1))
+    assert guard.observe(np.ones(1), batch(0.5)).decision == "continue"
+
+
+def test_a_change_of_conditions_restarts_the_incumbents_evidence():
+    # The incumbent's batch 1.0 below its earlier ones: 4.3 SE (√(0.04 + 0.04/3) = 0.231), a change at
+    # change_z 4, not at 5; the promotion z plays no part.
+    for change_z, changed in ((4.0, True), (5.0, False)):
+        guard, theta0 = started(GuardConfig(change_z=change_z, promote_z=10.0))
+        verdict = guard.observe(theta0, batch(-1.0))
+        assert ("conditions changed" in verdict.reason) is changed
+        assert guard.evidence.means == ([-1.0] if changed else [0.0] * 3 + [-1.0])
+
+
+def test_evidence_counts_only_for_the_theta_that_ran_the_batch():
+    guard, theta0 = started()
+    candidate = np.array([0.5])
+    guard.deploy(candidate)
+    guard.observe(candidate, batch(0.1))
+    assert len(guard.trial_evidence) == 1 and len(guard.evidence) == 3
+    other = np.nextafter(candidate, 1.0)  # one ulp away: not the θ on trial
+    verdict = guard.observe(other, batch(5.0))
+    assert verdict.decision == "rollback" and guard.counts["foreign"] == 1
+    assert len(guard.evidence) == 3 and guard.trial is None  # counted for nobody
+    np.testing.assert_array_equal(verdict.theta, theta0)
+
+
+def test_a_refused_deployment_keeps_the_theta_in_force_and_is_visible():
+    guard, theta0 = started()
+    guard.deploy(np.ones(1))
+    guard.deployment_refused(theta0, "theta step 3 exceeds max_theta_step 1")
+    assert guard.trial is None and "refused" in guard.status() and "max_theta_step" in guard.status()
+    assert guard.state_dict()["counts"]["refused"] == 1 and "max_theta_step" in guard.state_dict()["refusal"]
+    guard.observe(theta0, batch(0.0))  # the next batch is the incumbent's: theta0 ran it
+    assert len(guard.evidence) == 4
+
+
+def test_a_refused_return_to_the_incumbent_gives_the_candidates_batch_to_nobody():
+    # Issue 21: the controller refuses the rollback, the rejected candidate runs on; its batch must not be
+    # added to the incumbent's evidence.
+    guard, theta0 = started()
+    candidate = np.ones(1)
+    guard.deploy(candidate)
+    assert guard.observe(candidate, batch(-1.5)).decision == "rollback"
+    guard.deployment_refused(candidate, "theta step 2 exceeds max_theta_step 1")
+    guard.observe(candidate, batch(-1.5))
+    assert guard.evidence.means == [0.0] * 3
+
+
+def test_an_excitation_is_cut_below_its_budget_and_never_promoted():
+    guard, theta0 = started(GuardConfig(excitation_budget=0.5))
+    guard.deploy(np.ones(1), "excitation")
+    verdict = guard.observe(np.ones(1), batch(3.0))  # far better, but an excitation is no candidate
+    assert verdict.action == "derive" and guard.counts["promotions"] == 0
+    np.testing.assert_array_equal(verdict.theta, theta0)
+    guard.deploy(np.full(1, 2.0), "excitation")
+    verdict = guard.observe(np.full(1, 2.0), batch(-0.6))
+    assert verdict.decision == "rollback" and verdict.reason.startswith("excitation cut")
+    guard.deploy(np.full(1, 3.0), "excitation")
+    assert guard.observe(np.full(1, 3.0), batch(-0.4)).action == "derive"  # within the budget
+    with pytest.raises(ValueError):
+        guard.deploy(np.ones(1), "random")
 
 
 def test_status_names_what_the_guard_is_doing():
-    guard = Guard(GuardConfig(hold_batches=10))
+    guard = Guard(DEFAULT)
     assert guard.status() == "no batch yet"
-    actions, rng, theta = [], np.random.default_rng(3), np.zeros(1)
-    while "rollback" not in actions:
-        verdict = guard.observe(theta, batch(rng, harmful(theta)))
-        actions.append(verdict.action)
-        theta = verdict.theta if verdict.action != "learn" else np.array([len(actions) * 1.0])
-    assert guard.status().startswith("rolled back to the anchor") and "1 rollback(s) in all" in guard.status()
-    drive(guard, [harmful] * 8, rng)
-    assert guard.holding and guard.status().startswith(f"holding the anchor ({guard.held}/10 batches)")
-
-
-def test_an_improving_learner_promotes_its_anchor():
-    guard = Guard(GuardConfig())
-    verdicts = drive(guard, [lambda th: min(th[0] * 0.05, 1.0)] * 60, np.random.default_rng(4))
-    assert any(v.reason.startswith("promoted") for v in verdicts)
-    assert guard.anchor.mean > 0.5 and guard.anchor_theta[0] > 10
+    guard, theta0 = started()
+    assert guard.status().startswith("learning from the incumbent, incumbent mean 0.000")
+    guard.deploy(np.ones(1))
+    guard.observe(np.ones(1), batch(-1.5))
+    assert guard.status().startswith("holding the incumbent (1 batch(es) to go)") and "1 rejected" in guard.status()
 
 
 def test_state_round_trip_continues_identically():
-    a, b = Guard(GuardConfig()), Guard(GuardConfig())
-    levels = [lambda th: 0.0 if th[0] == 0 else -0.8] * 12
-    drive(a, levels[:7], np.random.default_rng(9))
-    drive(b, levels[:7], np.random.default_rng(9))
-    c = Guard(GuardConfig())
-    c.load_state_dict(b.state_dict())
-    rng_a, rng_c = np.random.default_rng(10), np.random.default_rng(10)
-    for _ in range(5):
-        va, vc = a.observe(np.ones(1), batch(rng_a, -0.8)), c.observe(np.ones(1), batch(rng_c, -0.8))
-        assert (va.action, va.reason) == (vc.action, vc.reason)
+    rng = np.random.default_rng(9)
+    a, theta0 = started()
+    a.deploy(np.ones(1))
+    a.observe(np.ones(1), rng.normal(0.0, EPISODE_SD, 10))
+    b = Guard(DEFAULT)
+    b.load_state_dict(a.state_dict())
+    for k in range(30):
+        returns = rng.normal(0.0, EPISODE_SD, 10)
+        theta = a.trial if a.trial is not None else a.incumbent
+        va, vb = a.observe(theta, returns), b.observe(theta, returns)
+        assert (va.action, va.decision, va.reason) == (vb.action, vb.decision, vb.reason)
+        if va.action == "derive":
+            a.deploy(np.full(1, k + 2.0))
+            b.deploy(np.full(1, k + 2.0))
+    assert a.state_dict() == b.state_dict()
 
 
-@pytest.mark.parametrize("bad", [{"window": 0}, {"window": 11, "long_window": 10}, {"z": 0}, {"max_rollbacks": 0},
-                                 {"hold_batches": 0}])
+@pytest.mark.parametrize("bad", [{"remeasure": 0}, {"max_candidate_batches": 0}, {"min_evidence": 0},
+                                 {"max_hold": 0}, {"drop": 0}, {"cusum_h": 0}, {"promote_z": 0}, {"change_z": -1}])
 def test_config_validation(bad):
     with pytest.raises(ValueError):
         GuardConfig(**bad)
+
+
+class FakeReport:
+    def __init__(self, before, after):
+        self.predicted_before, self.predicted_after = before, after
+
+
+class FakeDPO:
+    """DPO.update's contract: θ' from self.theta; records the θ each update started from."""
+
+    def __init__(self, predicted=(0.0, 1.0)):
+        from dpo_ros.core import StateGrid
+
+        self.theta, self.started_from, self.predicted = np.zeros(1), [], predicted
+        self.grid = StateGrid([1], low=[0.0], high=[1.0])
+        self.config = type("C", (), {"predict": True})()
+
+    def update(self, batch):
+        self.started_from.append(self.theta.copy())
+        self.theta = self.theta + 1.0 + len(self.started_from)  # a new θ each time
+        return self.theta.copy(), FakeReport(*self.predicted)
+
+
+def FakeBatch():
+    from dpo_ros.core import Batch
+
+    return Batch.from_arrays(np.zeros((2, 1)), np.zeros((2, 1)), np.zeros(2), np.zeros((2, 1)))
+
+
+def test_every_candidate_is_derived_from_the_incumbent_and_the_run_ends_on_it():
+    dpo = FakeDPO()
+    loop = AdaptationLoop(dpo, Guard(DEFAULT), iterations=30)
+    levels = {0.0: 0.0}
+    for _ in range(30):
+        step = loop.step(FakeBatch(), batch(levels.setdefault(float(loop.theta[0]), -0.3)))
+    assert step.decision == "final" and "ends on the incumbent" in step.reason
+    np.testing.assert_array_equal(step.theta, np.zeros(1))
+    np.testing.assert_array_equal(loop.theta, np.zeros(1))
+    assert len(dpo.started_from) >= 3 and all(np.array_equal(t, np.zeros(1)) for t in dpo.started_from)
+
+
+@pytest.mark.parametrize("predicted, decision", [((1.0, 0.5), "kept"), ((0.5, 1.0), "update")])
+def test_the_model_check_refuses_a_theta_the_model_predicts_worse(predicted, decision):
+    dpo = FakeDPO(predicted)
+    loop = AdaptationLoop(dpo, Guard(GuardConfig(model_check=True)))
+    steps = [loop.step(FakeBatch(), batch(0.0)) for _ in range(DEFAULT.min_evidence)]
+    assert steps[-1].decision == decision
+    if decision == "kept":
+        np.testing.assert_array_equal(loop.theta, np.zeros(1))  # the incumbent runs again
+    else:
+        assert loop.guard.trial is not None and np.array_equal(loop.theta, loop.guard.trial)
+
+
+def test_deployment_refused_in_the_loop_restores_the_theta_in_force():
+    loop = AdaptationLoop(FakeDPO(), Guard(DEFAULT))
+    for _ in range(DEFAULT.min_evidence):
+        step = loop.step(FakeBatch(), batch(0.0))
+    assert step.decision == "update"
+    loop.deployment_refused(np.zeros(1), "refused")
+    np.testing.assert_array_equal(loop.theta, np.zeros(1))
+    assert loop.step(FakeBatch(), batch(0.0)).decision == "update"  # judged as the incumbent's batch
+    assert len(loop.guard.evidence) == DEFAULT.min_evidence + 1
 
 
 def test_model_check_needs_predictions():
@@ -112,20 +280,19 @@ def test_model_check_needs_predictions():
         AdaptationLoop(dpo, Guard(GuardConfig(model_check=True)))
 
 
-def test_the_loop_rolls_back_to_an_executed_theta_and_skips_the_update():
+def test_the_loop_returns_to_an_executed_theta_and_skips_the_update():
     from dpo_ros.experiments.config import resolve_config
     from dpo_ros.experiments.setups import make_dpo, task_setup
 
     config = resolve_config("robot-adaptation", "dpo", ["batch.episodes=2", "batch.steps=60"])
     setup = task_setup(config, 5)
     loop = AdaptationLoop(make_dpo(config, setup), Guard(GuardConfig()))
-    executed, rng = [], np.random.default_rng(0)
-    planted = [0.0, -2.0, -2.0, -2.0]  # the learned θs score far below θ0: the third of them calls a rollback
-    for level in planted:
+    executed = []
+    for k in range(DEFAULT.min_evidence + 1):
         executed.append(loop.theta.copy())
-        batch = setup.collect(lambda s, e, th=loop.theta.copy(): setup.policy.act(th, s), None).to_batch()
-        step = loop.step(batch, rng.normal(level, 0.2, 10))
-    assert step.decision == "rollback" and step.report is None and "below the anchor" in step.reason
+        rollout = setup.collect(lambda s, e, th=loop.theta.copy(): setup.policy.act(th, s), None)
+        step = loop.step(rollout.to_batch(), batch(0.0 if k < DEFAULT.min_evidence else -2.0))
+    assert step.decision == "rollback" and step.report is None and "rejected" in step.reason
     np.testing.assert_array_equal(step.theta, executed[0])  # θ0, already executed: no new kind of action
     np.testing.assert_array_equal(loop.theta, executed[0])
-    assert not np.array_equal(executed[1], executed[0])  # the updates before it did move θ
+    assert not np.array_equal(executed[-1], executed[0])  # the candidate did move θ

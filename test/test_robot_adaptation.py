@@ -39,7 +39,10 @@ LEARNING = ["batch.episodes=5", "batch.steps=200", "batch.mode=episodic", "refer
             "grid.low=null", "grid.high=null", "grid.sink=false", "dpo.alpha=0.02", "dpo.lam=0.1", "dpo.model=delta",
             "dpo.lipschitz=0.0", "dpo.horizon=200", "dpo.epsilon=1.0e-7", "dpo.tie_tolerance=1.0e-6",
             "dpo.projection_steps=1000", "dpo.projection_patience=100", "dpo.projection_targets=nearest",
-            "dpo.rewards=cell", "dpo.predict=false", "guard.enabled=false", "env.fault_at_iteration=0"]
+            "dpo.rewards=cell", "dpo.predict=false", "env.fault_at_iteration=0", "guard.enabled=true", "guard.drop=0.05",
+            "guard.cusum_h=4.0", "guard.promote_z=1.5", "guard.margin=0.0", "guard.remeasure=2",
+            "guard.confirm_margin=0.0", "guard.max_candidate_batches=6", "guard.min_evidence=3", "guard.max_hold=16",
+            "guard.change_z=4.0", "guard.excitation_budget=0.5", "guard.model_check=false"]
 
 
 def test_short_adaptation_run_improves_on_the_faulty_robot_without_random_actions():
@@ -106,3 +109,17 @@ def test_compass_corrected_theta_on_the_faulty_robot_returns_the_prefault_return
     faulty = robot_policy_return(theta, {"compass_offset_deg": offset}, 3, 2, 150)
     assert fixed == pytest.approx(healthy, abs=1e-6)
     assert abs(faulty - healthy) > 0.05
+
+
+def test_random_actions_counts_the_commands_the_policy_does_not_explain():
+    # The audit's count offline: a rollout of the agent's own θ is explained command by command; a tampered
+    # command (not clip(θ s) for the θ that ran) is counted, however small the change.
+    from dpo_ros.experiments.agents import DPOAgent
+
+    config = resolve_config("robot-adaptation", "dpo", SMALL)
+    setup = TASKS["robot-adaptation"](config, 3)
+    agent = DPOAgent(config, setup)
+    rollout = setup.collect(agent.behaviour(None, setup.episodes), None)
+    assert agent.random_actions(rollout) == 0
+    rollout.actions[1, 7, 0] = np.nextafter(rollout.actions[1, 7, 0], 2.0)
+    assert agent.random_actions(rollout) == 1

@@ -44,9 +44,10 @@ guard:                    # dpo_ros/adaptation/guard.py: the incumbent guard (ca
   cusum_h: 4.0            # ... and its threshold, in per-batch standard errors
   promote_z: 1.5          # a candidate is promoted when its lower bound, this many SE of the difference ...
   margin: 0.0             # ... below its mean gain over the incumbent, clears this ...
-  remeasure: 2            # ... then re-measured on this many fresh batches ...
-  confirm_margin: 0.0     # ... whose mean must reach the incumbent's plus this
-  max_candidate_batches: 6  # a candidate neither rejected nor promoted by then expires
+  remeasure: 3            # ... then re-measured on this many fresh batches ...
+  confirm_z: 1.0          # ... whose mean, less this many SE of the difference, must reach the incumbent's
+  max_candidate_batches: 20  # a trial neither rejected nor promoted after this many batches expires
+  step_batches: 1         # batches each θ of a trial runs before the trial's next θ is derived from it
   min_evidence: 3         # incumbent batches before a candidate is judged against it
   max_hold: 16            # incumbent batches after a failed candidate: 1, 2, 4, … up to this
   change_z: 4.0           # the incumbent's newest batch this far below its earlier: conditions changed

@@ -58,24 +58,25 @@ class GuardConfig:
     enabled: bool = True
     drop: float = 0.05  # the per-batch-mean drop the CUSUM is sized for (return units)
     cusum_h: float = 4.0  # CUSUM threshold, in per-batch standard errors
-    promote_z: float = 2.0  # the lower confidence bound's standard errors of the difference ...
+    promote_z: float = 1.5  # the lower confidence bound's standard errors of the difference ...
     margin: float = 0.0  # ... and what it must clear above the incumbent's mean
-    remeasure: int = 2  # fresh batches a promoted candidate runs before it replaces the incumbent ...
-    confirm_margin: float = 0.0  # ... whose mean must reach the old incumbent's plus this
-    max_candidate_batches: int = 6  # a candidate neither rejected nor promoted by then expires
-    min_evidence: int = 2  # incumbent batches before its first candidate is judged
+    remeasure: int = 3  # fresh batches a promoted candidate runs before it replaces the incumbent ...
+    confirm_z: float = 1.0  # ... whose mean, less this many SE of the difference, must reach the old incumbent's
+    max_candidate_batches: int = 20  # a trial neither rejected nor promoted after this many batches expires
+    step_batches: int = 1  # batches each θ of a trial runs before the trial's next θ is derived from it
+    min_evidence: int = 3  # incumbent batches before its first candidate is judged
     max_hold: int = 16  # incumbent batches after a failed candidate: 1, 2, 4, … up to this
     change_z: float = 4.0  # the incumbent's newest batch this far below its earlier: conditions changed
     excitation_budget: float = 0.5  # an excitation batch below the incumbent's mean by more is cut short
     model_check: bool = False  # also refuse a θ' for which the δ-MDP predicts less than for θ (needs dpo.predict)
 
     def __post_init__(self) -> None:
-        if min(self.remeasure, self.max_candidate_batches, self.min_evidence, self.max_hold) < 1:
-            raise ValueError("guard.remeasure, guard.max_candidate_batches, guard.min_evidence and guard.max_hold "
-                             f"must be >= 1, got {self.remeasure}, {self.max_candidate_batches}, "
-                             f"{self.min_evidence}, {self.max_hold}")
+        sizes = (self.remeasure, self.max_candidate_batches, self.step_batches, self.min_evidence, self.max_hold)
+        if min(sizes) < 1:
+            raise ValueError("guard.remeasure, max_candidate_batches, step_batches, min_evidence and max_hold must "
+                             f"be >= 1, got {sizes}")
         if not (self.drop > 0 and self.cusum_h > 0 and self.promote_z > 0 and self.change_z > 0
-                and self.excitation_budget > 0):
+                and self.excitation_budget > 0 and self.confirm_z >= 0):
             raise ValueError(f"guard.drop, cusum_h, promote_z, change_z and excitation_budget must be > 0, got "
                              f"{self.drop}, {self.cusum_h}, {self.promote_z}, {self.change_z}, "
                              f"{self.excitation_budget}")
@@ -126,7 +127,9 @@ class Guard:
         self.evidence = Evidence()  # the incumbent's own batches
         self.trial: Optional[np.ndarray] = None  # the θ on trial: a candidate, a promoted one, an excitation
         self.kind = ""  # candidate | promoted | excitation
-        self.trial_evidence = Evidence()
+        self.trial_evidence = Evidence()  # the batches of the trial's newest θ
+        self.trial_batches = 0  # batches of the whole trial
+        self.walking = False  # the last verdict asked for the trial's next θ, derived from its newest
         self.cusum = 0.0
         self.hold = 0  # incumbent batches still to run before the next candidate
         self.failures = 0  # failed candidates in a row
@@ -145,8 +148,10 @@ class Guard:
             self.incumbent = np.array(theta, float)
         if np.array_equal(theta, self.incumbent):
             return self._observe_incumbent(mean, variance)
+        self.walking = False
         if self.trial is not None and np.array_equal(theta, self.trial):
             self.trial_evidence.add(mean, variance)
+            self.trial_batches += 1
             return {"candidate": self._judge_candidate, "promoted": self._judge_promoted,
                     "excitation": self._judge_excitation}[self.kind]()
         self.counts["foreign"] += 1  # a θ the guard did not hand out ran the batch: evidence for nobody
@@ -157,9 +162,14 @@ class Guard:
         """The loop deploys ``theta`` (derived from the incumbent, or an excitation design point) next."""
         if kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
-        if np.array_equal(theta, self.incumbent):
-            return  # no change: the incumbent runs again
-        self.trial, self.kind, self.trial_evidence, self.cusum = np.array(theta, float), kind, Evidence(), 0.0
+        walking, self.walking = self.walking, False
+        if np.array_equal(theta, self.incumbent) or np.array_equal(theta, self.trial):
+            return  # no change: the same θ runs again
+        if walking and kind == "candidate":  # the trial walks on: its CUSUM and batch count go on with it
+            self.trial, self.trial_evidence = np.array(theta, float), Evidence()
+        else:
+            self._end_trial()
+            self.trial, self.kind = np.array(theta, float), kind
         self.counts["candidates" if kind == "candidate" else "excitations"] += 1
 
     def deployment_refused(self, theta_in_force: np.ndarray, reason: str) -> None:
@@ -220,10 +230,14 @@ class Guard:
                 f"promoted: lower bound {lower:.3f} of the candidate's {len(trial)} batch(es) over the incumbent "
                 f"({trial.mean:.3f} vs {inc.mean:.3f}) clears {cfg.margin:g}; re-measuring on "
                 f"{cfg.remeasure} fresh batch(es)"))
-        if len(trial) >= cfg.max_candidate_batches:
+        if self.trial_batches >= cfg.max_candidate_batches:
             self.counts["expired"] += 1
-            return self._fail("rollback", f"expired: {len(trial)} batches averaging {trial.mean:.3f} against the "
-                                          f"incumbent's {inc.mean:.3f}, neither rejected nor promoted")
+            return self._fail("rollback", f"expired: {self.trial_batches} batches, the newest θ's averaging "
+                                          f"{trial.mean:.3f} against the incumbent's {inc.mean:.3f}, neither "
+                                          "rejected nor promoted")
+        if len(trial) >= cfg.step_batches:
+            self.walking = True
+            return Verdict("derive", self.trial.copy(), "update")
         return Verdict("deploy", self.trial.copy(), "continue")
 
     def _judge_promoted(self) -> Verdict:
@@ -231,9 +245,10 @@ class Guard:
         if len(fresh) < cfg.remeasure:
             return Verdict("deploy", self.trial.copy(), "continue")
         old = self.evidence.mean
-        if fresh.mean < old + cfg.confirm_margin:
+        se = math.sqrt(fresh.variance + self.evidence.variance)
+        if fresh.mean - cfg.confirm_z * se < old:
             return self._fail("rollback", f"not confirmed: {len(fresh)} fresh batch(es) average {fresh.mean:.3f}, "
-                                          f"below the incumbent's {old:.3f} + {cfg.confirm_margin:g}")
+                                          f"less than {cfg.confirm_z:g} × SE {se:.3f} above the incumbent's {old:.3f}")
         self.incumbent, self.evidence = self.trial, fresh
         self._end_trial()
         self.failures, self.hold = 0, 0
@@ -265,6 +280,7 @@ class Guard:
 
     def _end_trial(self) -> None:
         self.trial, self.kind, self.trial_evidence, self.cusum = None, "", Evidence(), 0.0
+        self.trial_batches, self.walking = 0, False
 
     def _note(self, why: str) -> str:
         self.last = why
@@ -289,7 +305,7 @@ class Guard:
         tally = (f"{c['promotions']} promoted, {c['confirmed']} confirmed, {c['rollbacks']} rejected, "
                  f"{c['expired']} expired, {c['refused']} deployment(s) refused")
         if self.trial is not None:
-            doing = f"{self.kind} on trial ({len(self.trial_evidence)} batch(es), CUSUM {self.cusum:.2f})"
+            doing = f"{self.kind} on trial ({self.trial_batches} batch(es), CUSUM {self.cusum:.2f})"
         elif self.hold > 0:
             doing = f"holding the incumbent ({self.hold} batch(es) to go)"
         else:
@@ -304,7 +320,7 @@ class Guard:
                 "trial": None if self.trial is None else self.trial.tolist(), "kind": self.kind,
                 "trial_evidence": {"means": list(self.trial_evidence.means),
                                    "variances": list(self.trial_evidence.variances)},
-                "cusum": self.cusum, "hold": self.hold, "failures": self.failures, "counts": dict(self.counts),
+                "trial_batches": self.trial_batches, "walking": self.walking, "cusum": self.cusum, "hold": self.hold, "failures": self.failures, "counts": dict(self.counts),
                 "last": self.last, "refusal": self.refusal}
 
     def load_state_dict(self, state: dict) -> None:
@@ -312,4 +328,5 @@ class Guard:
         self.incumbent, self.trial = as_theta(state["incumbent"]), as_theta(state["trial"])
         self.evidence, self.trial_evidence = Evidence(**state["evidence"]), Evidence(**state["trial_evidence"])
         self.kind, self.cusum, self.hold, self.failures = state["kind"], state["cusum"], state["hold"], state["failures"]
+        self.trial_batches, self.walking = state["trial_batches"], state["walking"]
         self.counts, self.last, self.refusal = dict(state["counts"]), state["last"], state["refusal"]

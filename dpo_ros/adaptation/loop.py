@@ -59,7 +59,7 @@ class AdaptationLoop:
             return self._deploy(verdict.theta, verdict.decision, verdict.reason)
         # An excitation decision (the batch's data starved of comparisons) goes here: deploy a design point
         # around verdict.theta with guard.deploy(θ, "excitation") instead of deriving a candidate.
-        self.dpo.theta = verdict.theta.copy()  # every candidate starts from the incumbent
+        self.dpo.theta = verdict.theta.copy()  # the incumbent, or the newest θ of a trial that walks on
         theta, report = self.dpo.update(batch)
         if self.guard.config.model_check and report.predicted_after < report.predicted_before:
             self.dpo.theta = verdict.theta.copy()

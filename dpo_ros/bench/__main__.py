@@ -75,7 +75,7 @@ def main(argv=None) -> int:
     learner.add_argument("--iterations", type=int, default=10)
     learner.add_argument("--domain-id", type=int, default=72)
     learner.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    guard = sub.add_parser("guard", help="the rollback guard on real robot batches: false alarms, detection time")
+    guard = sub.add_parser("guard", help="the incumbent guard: toy rates with the real Guard, false alarms and detection on robot batches")
     guard.add_argument("--seeds", type=int, default=4)
     guard.add_argument("--first-seed", type=int, default=100)
     guard.add_argument("--iterations", type=int, default=100)
