@@ -8,7 +8,8 @@ from dpo_ros.adaptation.guard import batch_statistics
 from dpo_ros.bench.guard_rates import EPISODE_SD, toy_rates, toy_run
 
 DEFAULT = GuardConfig()
-DRIFT_BOUND = 0.05  # the stated bound on the incumbent's loss (the drop the CUSUM is sized for)
+SINGLE = GuardConfig(step_batches=6, max_candidate_batches=6)  # every candidate from the incumbent, 6 batches each
+INCUMBENT_LOSS_BOUND = 0.2  # the stated bound on what the incumbent can lose to 0.01-worse candidates (300 seeds: −0.16)
 
 
 def batch(mean, spread=0.6):
@@ -26,11 +27,18 @@ def started(config=DEFAULT, level=0.0):
 
 
 def test_small_harmful_candidates_cannot_add_up():
-    # Each candidate 0.01 worse than the incumbent it is derived from: derived from the current θ, 100 batches of
-    # updates would lose up to 1.0; from the incumbent, only false promotions lose, 0.01 each.
-    worst = [toy_run(DEFAULT, lambda rng: -0.01, seed).worst_drift for seed in range(300)]
-    assert min(worst) > -DRIFT_BOUND
-    assert np.mean(worst) > -0.01
+    # Each θ 0.01 worse than the one it is derived from, 100 batches: deployed and kept one after the other they
+    # would lose up to 1.0. The incumbent changes only on a promotion confirmed on fresh batches, so its loss
+    # stays below the bound on all 300 seeds, and a trial is stopped (CUSUM) or expires after 20 θs.
+    runs = [toy_run(DEFAULT, lambda rng: -0.01, seed) for seed in range(300)]
+    assert min(r.worst_drift for r in runs) > -INCUMBENT_LOSS_BOUND
+    assert np.mean([r.drift for r in runs]) > -0.02 and np.mean([r.drift < -0.05 for r in runs]) < 0.1
+    assert min(r.ran.min() for r in runs) >= -0.01 * DEFAULT.max_candidate_batches - INCUMBENT_LOSS_BOUND
+
+
+def test_candidates_from_the_incumbent_alone_lose_even_less():
+    worst = [toy_run(SINGLE, lambda rng: -0.01, seed).worst_drift for seed in range(300)]
+    assert min(worst) > -0.05
 
 
 def test_the_measured_rates_on_neutral_candidates():
@@ -48,13 +56,30 @@ def test_a_large_drop_is_rejected_on_the_candidates_first_batch():
     np.testing.assert_array_equal(verdict.theta, theta0)
 
 
-def test_a_persistent_loss_accumulates_in_the_sequential_test():
-    # A loss of 0.4 per batch (2 SE of one batch mean) is rejected by the CUSUM within three batches,
-    # though no single batch is alarming on its own.
+@pytest.mark.parametrize("config", [DEFAULT, SINGLE])
+def test_a_persistent_loss_accumulates_in_the_sequential_test(config):
+    # A loss of 0.4 per batch (2 SE of one batch mean) is rejected by the CUSUM on the third batch, though no
+    # single batch is alarming on its own — over one candidate's batches, or over the θs a trial walks through.
+    guard, _ = started(config)
+    decisions = []
+    for k in range(1, 4):
+        theta = np.full(1, float(k if config.step_batches == 1 else 1))
+        guard.deploy(theta)
+        decisions.append(guard.observe(theta, batch(-0.4)).decision)
+    assert decisions[:2] == (["update"] * 2 if config.step_batches == 1 else ["continue"] * 2)
+    assert decisions[2] == "rollback"
+
+
+def test_a_walking_trial_credits_each_theta_only_with_its_own_batches():
+    # Two θs of one trial at +0.3 each: pooled, their mean would clear the lower bound (0.3 − 1.5 × 0.18 > 0);
+    # each on its own batch does not (0.3 − 1.5 × 0.231 < 0). One θ with both batches is promoted.
     guard, _ = started()
+    for k in (1, 2):
+        guard.deploy(np.full(1, float(k)))
+        assert guard.observe(np.full(1, float(k)), batch(0.3)).decision == "update"
+    guard, _ = started(GuardConfig(step_batches=2))
     guard.deploy(np.ones(1))
-    decisions = [guard.observe(np.ones(1), batch(-0.4)).decision for _ in range(3)]
-    assert decisions[:2] == ["continue", "continue"] and decisions[2] == "rollback"
+    assert [guard.observe(np.ones(1), batch(0.3)).decision for _ in range(2)] == ["continue", "promote"]
 
 
 def test_candidates_are_rejected_or_expire_and_the_incumbent_holds_longer_after_each_failure():
@@ -75,7 +100,8 @@ def test_a_promotion_is_re_measured_on_fresh_batches_and_refused_when_they_fall_
     before = list(guard.evidence.means)
     guard.deploy(np.ones(1))
     assert guard.observe(np.ones(1), batch(1.0)).decision == "promote"  # a lucky batch selects it
-    assert guard.observe(np.ones(1), batch(-0.1)).decision == "continue"
+    for _ in range(DEFAULT.remeasure - 1):
+        assert guard.observe(np.ones(1), batch(-0.1)).decision == "continue"
     verdict = guard.observe(np.ones(1), batch(-0.1))  # its fresh batches: below the incumbent
     assert verdict.decision == "rollback" and verdict.reason.startswith("not confirmed")
     np.testing.assert_array_equal(guard.incumbent, theta0)
@@ -89,11 +115,12 @@ def test_a_confirmed_promotion_counts_only_its_fresh_batches_and_resets_the_back
     assert guard.failures == 1 and guard.observe(theta0, batch(0.0)).action == "derive"
     guard.deploy(np.ones(1))
     assert guard.observe(np.ones(1), batch(2.0)).decision == "promote"
-    guard.observe(np.ones(1), batch(0.5))
-    verdict = guard.observe(np.ones(1), batch(0.7))
+    fresh = [0.5, 0.7, 0.6][:DEFAULT.remeasure]
+    for level in fresh:
+        verdict = guard.observe(np.ones(1), batch(level))
     assert verdict.reason.startswith("confirmed")
     np.testing.assert_array_equal(guard.incumbent, np.ones(1))
-    assert guard.evidence.means == [0.5, 0.7] and guard.failures == 0 and guard.hold == 0
+    assert guard.evidence.means == fresh and guard.failures == 0 and guard.hold == 0
     for _ in range(DEFAULT.min_evidence - DEFAULT.remeasure):  # measured up to min_evidence, no hold
         verdict = guard.observe(np.ones(1), batch(0.6))
     assert verdict.action == "derive"
@@ -105,10 +132,10 @@ def test_promotion_needs_the_lower_bound_to_clear_the_margin():
     spread = 0.6  # batch() gives squared SE spread² · 10/9 / 10
     assert batch_statistics(batch(0.0, spread))[1] == pytest.approx(0.04)
     for z, decision in ((1.5, "promote"), (4.0, "continue")):
-        guard, _ = started(GuardConfig(promote_z=z, change_z=4.0))
+        guard, _ = started(GuardConfig(promote_z=z, change_z=4.0, cusum_h=1.5, step_batches=6))
         guard.deploy(np.ones(1))
         assert guard.observe(np.ones(1), batch(0.5)).decision == decision
-    guard, _ = started(GuardConfig(promote_z=1.5, margin=0.2))
+    guard, _ = started(GuardConfig(promote_z=1.5, margin=0.2, step_batches=6))
     guard.deploy(np.ones(1))
     assert guard.observe(np.ones(1), batch(0.5)).decision == "continue"
 
@@ -202,7 +229,8 @@ def test_state_round_trip_continues_identically():
 
 
 @pytest.mark.parametrize("bad", [{"remeasure": 0}, {"max_candidate_batches": 0}, {"min_evidence": 0},
-                                 {"max_hold": 0}, {"drop": 0}, {"cusum_h": 0}, {"promote_z": 0}, {"change_z": -1}])
+                                 {"max_hold": 0}, {"drop": 0}, {"cusum_h": 0}, {"promote_z": 0}, {"change_z": -1},
+                                 {"step_batches": 0}, {"confirm_z": -1}])
 def test_config_validation(bad):
     with pytest.raises(ValueError):
         GuardConfig(**bad)
@@ -235,16 +263,22 @@ def FakeBatch():
     return Batch.from_arrays(np.zeros((2, 1)), np.zeros((2, 1)), np.zeros(2), np.zeros((2, 1)))
 
 
-def test_every_candidate_is_derived_from_the_incumbent_and_the_run_ends_on_it():
+@pytest.mark.parametrize("config", [DEFAULT, SINGLE])
+def test_every_trial_starts_from_the_incumbent_and_the_run_ends_on_it(config):
     dpo = FakeDPO()
-    loop = AdaptationLoop(dpo, Guard(DEFAULT), iterations=30)
-    levels = {0.0: 0.0}
-    for _ in range(30):
+    loop = AdaptationLoop(dpo, Guard(config), iterations=40)
+    levels, walked = {0.0: 0.0}, 0
+    for _ in range(40):
+        ran, updates = loop.theta.copy(), len(dpo.started_from)
         step = loop.step(FakeBatch(), batch(levels.setdefault(float(loop.theta[0]), -0.3)))
+        if len(dpo.started_from) > updates:  # an update: from the incumbent, or from the θ on trial that ran
+            start = dpo.started_from[-1]
+            assert np.array_equal(start, np.zeros(1)) or (config.step_batches == 1 and np.array_equal(start, ran))
+            walked += not np.array_equal(start, np.zeros(1))
     assert step.decision == "final" and "ends on the incumbent" in step.reason
     np.testing.assert_array_equal(step.theta, np.zeros(1))
     np.testing.assert_array_equal(loop.theta, np.zeros(1))
-    assert len(dpo.started_from) >= 3 and all(np.array_equal(t, np.zeros(1)) for t in dpo.started_from)
+    assert len(dpo.started_from) >= 3 and (walked > 0) == (config.step_batches == 1)
 
 
 @pytest.mark.parametrize("predicted, decision", [((1.0, 0.5), "kept"), ((0.5, 1.0), "update")])
@@ -268,6 +302,19 @@ def test_deployment_refused_in_the_loop_restores_the_theta_in_force():
     np.testing.assert_array_equal(loop.theta, np.zeros(1))
     assert loop.step(FakeBatch(), batch(0.0)).decision == "update"  # judged as the incumbent's batch
     assert len(loop.guard.evidence) == DEFAULT.min_evidence + 1
+
+
+def test_after_an_excitation_batch_the_next_candidate_is_derived_from_the_incumbent():
+    dpo = FakeDPO()
+    loop = AdaptationLoop(dpo, Guard(DEFAULT))
+    for _ in range(DEFAULT.min_evidence):
+        loop.step(FakeBatch(), batch(0.0))
+    design_point = np.full(1, 50.0)  # what the excitation hook deploys instead of the candidate
+    loop.dpo.theta = design_point.copy()
+    loop.guard.deploy(design_point, "excitation")
+    step = loop.step(FakeBatch(), batch(-0.2))  # within the budget: its data feeds an update from the incumbent
+    assert step.decision == "update"
+    np.testing.assert_array_equal(dpo.started_from[-1], np.zeros(1))
 
 
 def test_model_check_needs_predictions():

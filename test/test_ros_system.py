@@ -31,7 +31,8 @@ from ros_harness import (ROOT, call, new_domain, probe_node, read_to_first_itera
 
 DT_NS = 20_000_000
 LOADED_S = 30.0  # service answers on a machine shared with other jobs (seen: > 10 s under load 10+)
-SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1"]
+# guard.min_evidence=1: the guard's first candidate after one batch, so θ moves within these short runs
+SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1", "guard.min_evidence=1"]
 
 
 def offline_run(iterations, seed=0, sets=SMALL):
@@ -136,17 +137,17 @@ def plant_foreign_command(bag, planted):
 
 
 def test_lockstep_with_a_mid_run_fault_and_rollbacks_is_the_offline_theta_sequence(tmp_path):
-    # A guard this jumpy rolls back at iterations 2 and 4 (offline, seed 0), the fault appears with batch 2:
-    # the sim's schedule and the learner's rollbacks must give the offline run's θ file byte for byte.
-    sets = SMALL + ["env.fault_at_iteration=2", "guard.window=1", "guard.long_window=1", "guard.z=0.01",
-                    "guard.rollback_z=0.01", "guard.max_rollbacks=50"]
+    # A guard this jumpy returns to the incumbent at iterations 3 and 5 (offline, seed 0), the fault appears
+    # with batch 2: the sim's schedule and the learner's rollbacks must give the offline run's θ file byte for byte.
+    sets = SMALL + ["env.fault_at_iteration=2", "guard.cusum_h=0.01", "guard.drop=0.0001", "guard.max_hold=1",
+                    "guard.max_candidate_batches=1"]
     out = tmp_path / "run"
-    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "5", "--out", str(out),
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "7", "--out", str(out),
             "--domain-id", str(new_domain()), *[a for s in sets for a in ("--set", s)]]
     done = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert done.stdout.count("(rollback)") == 2
-    thetas, returns, _ = offline_run(5, sets=sets)
+    thetas, returns, _ = offline_run(7, sets=sets)
     assert json.loads((out / "thetas_seed0.json").read_text()) == thetas
     summary = json.loads((out / "summary.json").read_text())
     assert summary["curves"]["return"] == [returns] and summary["summary"]["rollbacks"] == 2
@@ -615,7 +616,7 @@ def test_a_run_whose_whole_graph_was_killed_goes_on_when_bringup_is_started_agai
     assert summary["audit"]["mismatches"] == 0 and summary["summary"]["random_actions"] == 0
     assert summary["audit"]["commands_checked"] == 5 * 2 * 40
     thetas = json.loads((out / "thetas_seed0.json").read_text())
-    assert len(thetas) == 6 and thetas[:3] == offline_run(2)[0]  # the part before the kill is the offline run's
+    assert len(thetas) == 6 and thetas[:3] == offline_run(5)[0][:3]  # the part before the kill is the offline run's
 
 
 def test_bringup_refuses_a_domain_with_nodes_of_the_same_names(tmp_path):
