@@ -11,7 +11,8 @@ from dpo_ros.experiments.setups import task_setup
 from sim_bridge.world import World
 
 TINY = ["--seeds", "2", "--iterations", "3", "--workers", "1", "--offsets", "0", "-35", "--modes", "episodic",
-        "continuous", "--set", "batch.episodes=2", "--set", "batch.steps=40", "--set", "reference.episodes=3"]
+        "continuous", "--set", "batch.episodes=2", "--set", "batch.steps=40", "--set", "reference.episodes=3",
+        "--set", "guard.min_evidence=1"]  # the guard's first candidate after one batch: updates to calibrate
 
 
 def test_a_tiny_suite_resumed_after_an_interruption_gives_the_same_faults_json(tmp_path, monkeypatch):

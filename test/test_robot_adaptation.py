@@ -40,28 +40,34 @@ LEARNING = ["batch.episodes=5", "batch.steps=200", "batch.mode=episodic", "refer
             "dpo.lipschitz=0.0", "dpo.horizon=200", "dpo.epsilon=1.0e-7", "dpo.tie_tolerance=1.0e-6",
             "dpo.projection_steps=1000", "dpo.projection_patience=100", "dpo.projection_targets=nearest",
             "dpo.rewards=cell", "dpo.predict=false", "env.fault_at_iteration=0", "guard.enabled=true", "guard.drop=0.05",
-            "guard.cusum_h=4.0", "guard.promote_z=1.5", "guard.margin=0.0", "guard.remeasure=2",
-            "guard.confirm_margin=0.0", "guard.max_candidate_batches=6", "guard.min_evidence=3", "guard.max_hold=16",
-            "guard.change_z=4.0", "guard.excitation_budget=0.5", "guard.model_check=false"]
+            "guard.cusum_h=4.0", "guard.promote_z=1.5", "guard.margin=0.0", "guard.remeasure=3",
+            "guard.confirm_z=1.0", "guard.max_candidate_batches=20", "guard.step_batches=1", "guard.min_evidence=3",
+            "guard.max_hold=16", "guard.change_z=4.0", "guard.excitation_budget=0.5", "guard.model_check=false"]
 
 
 def test_short_adaptation_run_improves_on_the_faulty_robot_without_random_actions():
+    # With the guard on: the run ends on its incumbent, a θ promoted on its own batches and confirmed on fresh
+    # ones; every executed command is clip(θ s) of the θ that ran its batch (measured, not assumed).
     config = resolve_config("robot-adaptation", "dpo", LEARNING)
-    config["iterations"] = 8
+    config["iterations"] = 30
     result = run_seed(config, 2)
-    assert result["curves"]["random_actions"] == [0] * 8 and len(result["thetas"]) == 9
+    assert result["curves"]["random_actions"] == [0] * 30 and len(result["thetas"]) == 31
     assert set(result["references"]) == {"prefault_return", "postfault_return", "prefault_se", "postfault_se"}
+    assert result["incumbent"]["confirmed"] >= 1 and result["thetas"][-1] == result["incumbent"]["theta"]
     # Direction, on the reference's own episodes (paired: batch-to-batch luck cancels): the final θ
-    # scores 4.10 there against the faulty factory policy's 3.05 (seed 2).
+    # scores 4.08 there against the faulty factory policy's 3.05 (seed 2).
     final = robot_policy_return(np.asarray(result["thetas"][-1]), world_settings(config["env"], 5, 200), 2, 5, 200)
     assert final > result["references"]["postfault_return"] + 0.5
+    assert result["incumbent"]["return"] == pytest.approx(final, rel=1e-12)
 
 
 def test_the_learner_learns_from_the_worlds_rewards_in_order(monkeypatch):
     # Replays each batch on a bare World (its reset sequence, the θ of that iteration) and compares
     # what DPO.update received: states and rewards bit for bit, so a negated or shifted reward fails.
-    config = resolve_config("robot-adaptation", "dpo", LEARNING + ["batch.episodes=2", "batch.steps=50"])
-    config["iterations"] = 2
+    # guard.min_evidence=1: the batches of iterations 0 and 1 both go to DPO.update (the last step ends the run)
+    config = resolve_config("robot-adaptation", "dpo", LEARNING + ["batch.episodes=2", "batch.steps=50",
+                                                                   "guard.min_evidence=1"])
+    config["iterations"] = 3
     batches = []
     update = DPO.update
     monkeypatch.setattr(DPO, "update", lambda self, batch: (batches.append(batch), update(self, batch))[1])

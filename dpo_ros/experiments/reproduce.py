@@ -40,7 +40,9 @@ SCALES = {
     "smoke": Scale(seeds={"minigolf": 2, "double-integrator": 2, "robot-adaptation": 2},
                    iterations={"minigolf": 3, "double-integrator": 3, "robot-adaptation": 3},
                    sets={"minigolf": ["batch.episodes=40"], "double-integrator": ["batch.episodes=20"],
-                         "robot-adaptation": ["batch.episodes=2", "batch.steps=40", "reference.episodes=2"]},
+                         # the guard's first candidate after one batch: 3 iterations still update and calibrate
+                         "robot-adaptation": ["batch.episodes=2", "batch.steps=40", "reference.episodes=2",
+                                              "guard.min_evidence=1"]},
                    test_episodes=2000),
 }
 
