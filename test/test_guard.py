@@ -185,21 +185,6 @@ def test_a_refused_return_to_the_incumbent_gives_the_candidates_batch_to_nobody(
     assert guard.evidence.means == [0.0] * 3
 
 
-def test_an_excitation_is_cut_below_its_budget_and_never_promoted():
-    guard, theta0 = started(GuardConfig(excitation_budget=0.5))
-    guard.deploy(np.ones(1), "excitation")
-    verdict = guard.observe(np.ones(1), batch(3.0))  # far better, but an excitation is no candidate
-    assert verdict.action == "derive" and guard.counts["promotions"] == 0
-    np.testing.assert_array_equal(verdict.theta, theta0)
-    guard.deploy(np.full(1, 2.0), "excitation")
-    verdict = guard.observe(np.full(1, 2.0), batch(-0.6))
-    assert verdict.decision == "rollback" and verdict.reason.startswith("excitation cut")
-    guard.deploy(np.full(1, 3.0), "excitation")
-    assert guard.observe(np.full(1, 3.0), batch(-0.4)).action == "derive"  # within the budget
-    with pytest.raises(ValueError):
-        guard.deploy(np.ones(1), "random")
-
-
 def test_status_names_what_the_guard_is_doing():
     guard = Guard(DEFAULT)
     assert guard.status() == "no batch yet"
@@ -302,19 +287,6 @@ def test_deployment_refused_in_the_loop_restores_the_theta_in_force():
     np.testing.assert_array_equal(loop.theta, np.zeros(1))
     assert loop.step(FakeBatch(), batch(0.0)).decision == "update"  # judged as the incumbent's batch
     assert len(loop.guard.evidence) == DEFAULT.min_evidence + 1
-
-
-def test_after_an_excitation_batch_the_next_candidate_is_derived_from_the_incumbent():
-    dpo = FakeDPO()
-    loop = AdaptationLoop(dpo, Guard(DEFAULT))
-    for _ in range(DEFAULT.min_evidence):
-        loop.step(FakeBatch(), batch(0.0))
-    design_point = np.full(1, 50.0)  # what the excitation hook deploys instead of the candidate
-    loop.dpo.theta = design_point.copy()
-    loop.guard.deploy(design_point, "excitation")
-    step = loop.step(FakeBatch(), batch(-0.2))  # within the budget: its data feeds an update from the incumbent
-    assert step.decision == "update"
-    np.testing.assert_array_equal(dpo.started_from[-1], np.zeros(1))
 
 
 def test_model_check_needs_predictions():

@@ -42,7 +42,7 @@ LEARNING = ["batch.episodes=5", "batch.steps=200", "batch.mode=episodic", "refer
             "dpo.rewards=cell", "dpo.predict=false", "env.fault_at_iteration=0", "guard.enabled=true", "guard.drop=0.05",
             "guard.cusum_h=4.0", "guard.promote_z=1.5", "guard.margin=0.0", "guard.remeasure=3",
             "guard.confirm_z=1.0", "guard.max_candidate_batches=20", "guard.step_batches=1", "guard.min_evidence=3",
-            "guard.max_hold=16", "guard.change_z=4.0", "guard.excitation_budget=0.5", "guard.model_check=false"]
+            "guard.max_hold=16", "guard.change_z=4.0", "guard.model_check=false"]
 
 
 def test_short_adaptation_run_improves_on_the_faulty_robot_without_random_actions():

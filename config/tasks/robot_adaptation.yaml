@@ -51,8 +51,14 @@ guard:                    # dpo_ros/adaptation/guard.py: the incumbent guard (ca
   min_evidence: 3         # incumbent batches before a candidate is judged against it
   max_hold: 16            # incumbent batches after a failed candidate: 1, 2, 4, … up to this
   change_z: 4.0           # the incumbent's newest batch this far below its earlier: conditions changed
-  excitation_budget: 0.5  # an excitation batch further below the incumbent's mean is cut short
   model_check: false      # also refuse a θ' the δ-MDP predicts worse than θ
+excitation:               # dpo_ros/adaptation/excitation.py: a fixed design around θ while batches are starved
+  enabled: true
+  min_level: 0.2          # starved: the batch's states spread less than this along some direction (bin widths)
+  amplitude: 0.5          # the design's step per θ entry when the states do not move (<= dpo.max_step / 2)
+  budget: 0.5             # a design point this far below its centre ends the round; a starved θ this far
+                          # below the guard's incumbent starts none
+  z: 2.0                  # the pair's better point is taken as θ when it beats the centre by z SE
 pgpe:
   alpha: 1.0
   sigma0: 0.5

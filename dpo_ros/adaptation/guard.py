@@ -34,9 +34,11 @@ out counts for nobody.
   Its batches add to its evidence; where its newest batch falls below its
   earlier ones by ``change_z`` standard errors the world changed (a fault
   appeared), and only the newest counts.
-- An **excitation** θ (``deploy(θ, "excitation")``) is judged only against
-  the incumbent's mean minus ``excitation_budget``: cut short below it,
-  never promoted.
+- Excitation (excitation.py) runs its rounds beside the guard: the guard
+  sees none of a round's batches, and ``level`` (the incumbent's mean) is
+  the bar a starved batch must be within the excitation budget of for a
+  round to start. A round's update, or the design point it takes, is
+  handed to ``deploy`` like any candidate derived from the round's centre.
 
 Sizing and measured rates (toy with the real Guard and the robot bench):
 docs/architecture.md, ``python -m dpo_ros.bench guard``, test_guard.py. No
@@ -49,9 +51,6 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-
-KINDS = ("candidate", "excitation")
-
 
 @dataclass(frozen=True)
 class GuardConfig:
@@ -67,7 +66,6 @@ class GuardConfig:
     min_evidence: int = 3  # incumbent batches before its first candidate is judged
     max_hold: int = 16  # incumbent batches after a failed candidate: 1, 2, 4, … up to this
     change_z: float = 4.0  # the incumbent's newest batch this far below its earlier: conditions changed
-    excitation_budget: float = 0.5  # an excitation batch below the incumbent's mean by more is cut short
     model_check: bool = False  # also refuse a θ' for which the δ-MDP predicts less than for θ (needs dpo.predict)
 
     def __post_init__(self) -> None:
@@ -76,10 +74,9 @@ class GuardConfig:
             raise ValueError("guard.remeasure, max_candidate_batches, step_batches, min_evidence and max_hold must "
                              f"be >= 1, got {sizes}")
         if not (self.drop > 0 and self.cusum_h > 0 and self.promote_z > 0 and self.change_z > 0
-                and self.excitation_budget > 0 and self.confirm_z >= 0):
-            raise ValueError(f"guard.drop, cusum_h, promote_z, change_z and excitation_budget must be > 0, got "
-                             f"{self.drop}, {self.cusum_h}, {self.promote_z}, {self.change_z}, "
-                             f"{self.excitation_budget}")
+                and self.confirm_z >= 0):
+            raise ValueError(f"guard.drop, cusum_h, promote_z and change_z must be > 0 and confirm_z >= 0, got "
+                             f"{self.drop}, {self.cusum_h}, {self.promote_z}, {self.change_z}, {self.confirm_z}")
 
 
 @dataclass(frozen=True)
@@ -125,8 +122,8 @@ class Guard:
         self.config = config
         self.incumbent: Optional[np.ndarray] = None
         self.evidence = Evidence()  # the incumbent's own batches
-        self.trial: Optional[np.ndarray] = None  # the θ on trial: a candidate, a promoted one, an excitation
-        self.kind = ""  # candidate | promoted | excitation
+        self.trial: Optional[np.ndarray] = None  # the θ on trial: a candidate or a promoted one
+        self.kind = ""  # candidate | promoted
         self.trial_evidence = Evidence()  # the batches of the trial's newest θ
         self.trial_batches = 0  # batches of the whole trial
         self.walking = False  # the last verdict asked for the trial's next θ, derived from its newest
@@ -134,8 +131,7 @@ class Guard:
         self.hold = 0  # incumbent batches still to run before the next candidate
         self.failures = 0  # failed candidates in a row
         self.counts = {"batches": 0, "candidates": 0, "promotions": 0, "confirmed": 0, "rollbacks": 0,
-                       "expired": 0, "changes": 0, "excitations": 0, "excitations_cut": 0, "foreign": 0,
-                       "refused": 0}
+                       "expired": 0, "changes": 0, "foreign": 0, "refused": 0}
         self.last = ""  # the last notable event, for status()
         self.refusal = ""  # the controller's reason for the last refused deployment
 
@@ -152,25 +148,22 @@ class Guard:
         if self.trial is not None and np.array_equal(theta, self.trial):
             self.trial_evidence.add(mean, variance)
             self.trial_batches += 1
-            return {"candidate": self._judge_candidate, "promoted": self._judge_promoted,
-                    "excitation": self._judge_excitation}[self.kind]()
+            return self._judge_candidate() if self.kind == "candidate" else self._judge_promoted()
         self.counts["foreign"] += 1  # a θ the guard did not hand out ran the batch: evidence for nobody
         return self._back("rollback", "the batch was run by a θ that is neither the incumbent nor on trial: it "
                                       "counts for nobody; back to the incumbent")
 
-    def deploy(self, theta: np.ndarray, kind: str = "candidate") -> None:
-        """The loop deploys ``theta`` (derived from the incumbent, or an excitation design point) next."""
-        if kind not in KINDS:
-            raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    def deploy(self, theta: np.ndarray) -> None:
+        """The loop deploys ``theta``, derived from the incumbent (or from the newest θ of a walking trial), next."""
         walking, self.walking = self.walking, False
         if np.array_equal(theta, self.incumbent) or np.array_equal(theta, self.trial):
             return  # no change: the same θ runs again
-        if walking and kind == "candidate":  # the trial walks on: its CUSUM and batch count go on with it
+        if walking:  # the trial walks on: its CUSUM and batch count go on with it
             self.trial, self.trial_evidence = np.array(theta, float), Evidence()
         else:
             self._end_trial()
-            self.trial, self.kind = np.array(theta, float), kind
-        self.counts["candidates" if kind == "candidate" else "excitations"] += 1
+            self.trial, self.kind = np.array(theta, float), "candidate"
+        self.counts["candidates"] += 1
 
     def deployment_refused(self, theta_in_force: np.ndarray, reason: str) -> None:
         """The controller refused the θ of the last decision; ``theta_in_force`` keeps running, and the next
@@ -259,16 +252,6 @@ class Guard:
             return Verdict("deploy", self.incumbent.copy(), "measure", reason)
         return Verdict("derive", self.incumbent.copy(), "update", reason)
 
-    def _judge_excitation(self) -> Verdict:
-        cfg, mean = self.config, self.trial_evidence.means[-1]
-        floor = self.evidence.mean - cfg.excitation_budget
-        if mean < floor:
-            self.counts["excitations_cut"] += 1
-            return self._back("rollback", f"excitation cut: its batch {mean:.3f} is below the incumbent's "
-                                          f"{self.evidence.mean:.3f} − budget {cfg.excitation_budget:g}")
-        self._end_trial()
-        return Verdict("derive", self.incumbent.copy(), "update")
-
     def _fail(self, decision: str, why: str) -> Verdict:
         self.failures += 1
         self.hold = min(2 ** (self.failures - 1), self.config.max_hold)
@@ -287,6 +270,12 @@ class Guard:
         return why
 
     # -- reporting ------------------------------------------------------------
+    @property
+    def level(self) -> Optional[float]:
+        """The incumbent's mean batch return, None before its first batch: excitation runs only around a θ
+        that holds it (excitation.py)."""
+        return self.evidence.mean if len(self.evidence) else None
+
     def incumbent_summary(self) -> dict:
         """The incumbent's own evidence: mean and standard error of its batches since it became the incumbent."""
         ev = self.evidence

@@ -16,12 +16,14 @@ from typing import Optional
 import numpy as np
 
 from ..core import DPO, Batch, UpdateReport
+from .excitation import Excitation
 from .guard import Guard
 
 # update: a θ' derived by DPO.update deployed; measure: the incumbent runs again; continue: the θ on trial runs
 # again; promote: a candidate selected, re-measured next; rollback: back to the incumbent; kept: θ' refused by
-# the model check, the incumbent runs again; final: the run ends on the incumbent
-DECISIONS = ("update", "measure", "continue", "promote", "rollback", "kept", "final")
+# the model check, the incumbent runs again; excite: a point of the excitation design (excitation.py), back to
+# its centre, or the point it takes; final: the run ends on the incumbent
+DECISIONS = ("update", "measure", "continue", "promote", "rollback", "kept", "excite", "final")
 
 
 @dataclass(frozen=True)
@@ -33,11 +35,14 @@ class Step:
 
 
 class AdaptationLoop:
-    def __init__(self, dpo: DPO, guard: Optional[Guard] = None, iterations: Optional[int] = None) -> None:
+    def __init__(self, dpo: DPO, guard: Optional[Guard] = None, excitation: Optional[Excitation] = None,
+                 iterations: Optional[int] = None) -> None:
         """``iterations``: the run's length; with a guard, the step after the last batch deploys the incumbent."""
         self.dpo = dpo
         self.guard = guard
+        self.excitation = excitation
         self.iterations = iterations
+        self.batches = 0  # batches stepped, an excitation round's included
         if guard is not None and guard.config.model_check and not dpo.config.predict:
             raise ValueError("guard.model_check needs dpo.predict: true (the δ-MDP's prediction for θ and θ')")
 
@@ -48,36 +53,55 @@ class AdaptationLoop:
     def step(self, batch: Batch, returns: np.ndarray) -> Step:
         """``batch`` was collected by ``self.theta``; ``returns`` are its per-episode (or segment) returns."""
         self.dpo.grid.fit(batch.states)  # the bounds come from the first batch, whether or not it is learnt from
-        if self.guard is None:
-            theta, report = self.dpo.update(batch)
-            return Step(theta, "update", "", report)
-        verdict = self.guard.observe(self.dpo.theta.copy(), returns)
-        if self.iterations is not None and self.guard.counts["batches"] >= self.iterations:
-            why = "; ".join(filter(None, [verdict.reason, "the run ends on the incumbent"]))
-            return self._deploy(self.guard.finish(), "final", why)
-        if verdict.action == "deploy":
-            return self._deploy(verdict.theta, verdict.decision, verdict.reason)
-        # An excitation decision (the batch's data starved of comparisons) goes here: deploy a design point
-        # around verdict.theta with guard.deploy(θ, "excitation") instead of deriving a candidate.
-        self.dpo.theta = verdict.theta.copy()  # the incumbent, or the newest θ of a trial that walks on
+        self.batches += 1
+        executed = self.dpo.theta.copy()
+        # An excitation round's batches are the excitation's to judge, not the guard's (never its incumbent).
+        in_round = self.excitation is not None and self.excitation.running
+        verdict = self.guard.observe(executed, returns) if self.guard is not None and not in_round else None
+        reason = verdict.reason if verdict is not None else ""
+        if self.guard is not None and self.iterations is not None and self.batches >= self.iterations:
+            if in_round:
+                self.excitation.abandon()
+            return self._deploy(self.guard.finish(), "final", _joined(reason, "the run ends on the incumbent"))
+        if verdict is not None and verdict.action == "deploy":
+            return self._deploy(verdict.theta, verdict.decision, reason)
+        if self.excitation is not None:  # starved: deploy the next design point, or update on the pooled round
+            plan = (self.excitation.observe_round(batch, returns) if in_round else self.excitation.observe(
+                executed, batch, returns, self.dpo.grid, self.guard and self.guard.level))
+            if plan is not None:
+                reason = _joined(reason, plan.reason)
+                if plan.theta is None:  # the round is over: update from its centre on its batches pooled
+                    self.dpo.theta, batch = plan.centre.copy(), plan.batch
+                else:
+                    if self.guard is not None and not self.excitation.running:  # the point taken: a candidate
+                        self.guard.deploy(plan.theta)
+                    return self._deploy(plan.theta, "excite", reason)
+        derived_from = self.dpo.theta.copy()  # the incumbent, the newest θ of a walking trial, or a round's centre
         theta, report = self.dpo.update(batch)
-        if self.guard.config.model_check and report.predicted_after < report.predicted_before:
-            self.dpo.theta = verdict.theta.copy()
-            return Step(verdict.theta, "kept", f"the δ-MDP predicts {report.predicted_after:.4f} for θ' against "
-                                               f"{report.predicted_before:.4f} for θ: not deployed", report)
-        self.guard.deploy(theta, "candidate")
-        return Step(theta, "update", verdict.reason, report)
+        if self.guard is not None and self.guard.config.model_check and report.predicted_after < report.predicted_before:
+            self.dpo.theta = derived_from
+            return Step(derived_from, "kept", f"the δ-MDP predicts {report.predicted_after:.4f} for θ' against "
+                                              f"{report.predicted_before:.4f} for θ: not deployed", report)
+        if self.guard is not None:
+            self.guard.deploy(theta)
+        return Step(theta, "update", reason, report)
 
     def deployment_refused(self, theta_in_force: np.ndarray, reason: str) -> None:
         """The controller refused the θ of the last step: ``theta_in_force`` keeps running, and the next batch
-        is its batch — for the learner's DPO and for the guard."""
+        is its batch — for the learner's DPO and for the guard; an excitation round it interrupted is over."""
         self.dpo.theta = np.array(theta_in_force, float)
         if self.guard is not None:
             self.guard.deployment_refused(theta_in_force, reason)
+        if self.excitation is not None and self.excitation.running:
+            self.excitation.abandon()
 
     def _deploy(self, theta: np.ndarray, decision: str, reason: str) -> Step:
         self.dpo.theta = theta.copy()
         return Step(theta.copy(), decision, reason, None)
+
+
+def _joined(*reasons: str) -> str:
+    return "; ".join(r for r in reasons if r)
 
 
 def step_records(iteration: int, step: Step) -> tuple[Optional[dict], Optional[dict]]:

@@ -13,6 +13,8 @@ batch is the first unbroken window of the new version. Inactive (paused):
 no batch is counted and nothing is pushed — the robot goes on under the θ in
 force and the learner keeps releasing the simulator; an update already
 computed waits for reactivation. ``/diagnostics`` at 1 Hz (``health``).
+It takes ``transitions`` and ``policy_updates`` from ``controller_node`` only
+and ``reward`` from ``sim_node`` only, decoded or refused (``wire_guard``).
 
 Everything is persisted as it happens (``learner_progress``); a restarted
 learner resumes from its run directory, sent what it missed by the
@@ -47,16 +49,19 @@ from .finish import finish_run
 from .health import learner_health
 from .learner_parameters import declare_learner_parameters, run_config
 from .learner_progress import LearnerProgress
+from .publisher_identity import IdentifiedSubscription
 from .ros_common import DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, diagnostic_array, spin_main
 from .step_buffers import StepBuffers
 from .theta_push import ThetaPush
-from .wire import time_to_step
+from .wire import decode_policy_update, decode_reward, decode_transition
+from .wire_guard import Refusals
 
 MAX_STALE_SEGMENTS = 3
+DRAIN_PERIOD_S = 0.02  # the hidden readers' fallback drain: the learner is off the control loop's critical path
 UPDATE_NICENESS = 10
 SERVICE_TYPES = {"reset": Trigger, "proceed": Trigger, "get_parameters": GetParameters,
                  "set_parameters": SetParameters}
-NOTES = {"rollback": "  (rollback)", "hold": "  (holding)"}
+NOTES = {"rollback": "  (rollback)", "excite": "  (excitation)"}
 
 
 class Learner(LifecycleNode):
@@ -72,6 +77,8 @@ class Learner(LifecycleNode):
         self.setup = task_setup(self.config, int(self.config["seed"]))
         self._load(store)
         self.dt_ns = WorldConfig.from_dict(task_world(self.config)).control_period_ns
+        self.controller, self.sim = f"/{value('controller_node')}", f"/{value('sim_node')}"
+        self.refusals = Refusals(self.get_logger().error)
         self.service_names = {name: f"/{value(node)}/{name}" for name, node in (
             ("reset", "sim_node"), ("proceed", "sim_node"), ("set_parameters", "controller_node"),
             ("get_parameters", "controller_node"))}
@@ -98,14 +105,16 @@ class Learner(LifecycleNode):
 
     # -- lifecycle --------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        b = self.buffers
-        self.wire = [
-            self.create_subscription(Float64MultiArray, "transitions", lambda m: b.add_transition(m.data), HISTORY_QOS),
-            self.create_subscription(Vector3Stamped, "reward", lambda m: b.add_reward(
-                time_to_step(m.header.stamp.sec, m.header.stamp.nanosec, self.dt_ns), m.vector.x, int(m.vector.y),
-                int(m.vector.z)), HISTORY_QOS),
-            self.create_subscription(Float64MultiArray, "policy_updates",
-                                     lambda m: self.progress.add_version(m.data), LATCHED_QOS)]
+        b, size = self.buffers, self.agent.theta.size
+        self.wire = [IdentifiedSubscription(self, msg_type, topic, qos, self.refusals.guarded(
+            topic, publisher, decode, use, "feeds the learner"), drain_period_s=DRAIN_PERIOD_S)
+            for msg_type, topic, qos, publisher, decode, use in (
+                (Float64MultiArray, "transitions", HISTORY_QOS, self.controller, lambda m: decode_transition(m.data),
+                 lambda t: b.add_transition(*t)),
+                (Vector3Stamped, "reward", HISTORY_QOS, self.sim, lambda m: decode_reward(m, self.dt_ns),
+                 lambda r: b.add_reward(*r)),
+                (Float64MultiArray, "policy_updates", LATCHED_QOS, self.controller,
+                 lambda m: decode_policy_update(m.data, size), lambda v: self.progress.add_version(*v)))]
         # Service calls are asynchronous and polled by the tick: the single-threaded executor never blocks.
         self.clients_ = {name: self.create_client(SERVICE_TYPES[name], service)
                          for name, service in self.service_names.items()}
@@ -116,7 +125,7 @@ class Learner(LifecycleNode):
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         for subscription in self.wire:
-            self.destroy_subscription(subscription)
+            subscription.destroy()
         for client in self.clients_.values():
             self.destroy_client(client)
         self.destroy_timer(self.ticker)
@@ -191,8 +200,8 @@ class Learner(LifecycleNode):
             return
         start, record = found
         self.buffers.forget_before(start + self.segment_steps)  # the last step stays: it shows a hold
-        ran = sorted(set(record["versions"][record["versions"] >= 0].tolist()))
-        if ran != [p.version]:
+        ran = p.other_versions(record)
+        if ran is not None:
             self.stale += 1
             self.get_logger().error(f"segment from step {start} was run by policy version(s) {ran}, expected "
                                     f"{p.version}: not used, collecting another")
@@ -268,9 +277,10 @@ class Learner(LifecycleNode):
         changed = not np.array_equal(self.proposed, self.theta_before)
         p.record(self.rollout, step, self.theta_before, self.proposed, accepted, reason, self.update_seconds,
                  self.collected)
-        self.rejected = reason if changed and not accepted else None
+        self.rejected = f"{step.decision} refused: {reason}" if changed and not accepted else None
         if self.rejected:
-            self.get_logger().error(f"controller rejected θ of iteration {p.iteration - 1}: {reason}")
+            self.get_logger().error(f"controller rejected θ of iteration {p.iteration - 1} ({step.decision}): "
+                                    f"{reason}; θ in force stays, and the guard knows")
         if step.decision in ("rollback", "kept") or step.reason:
             self.get_logger().warn(f"iteration {p.iteration - 1}: {step.decision}: {step.reason}")
         note = "  (rejected)" if self.rejected else NOTES.get(step.decision, "" if accepted else "  (unchanged)")
@@ -296,7 +306,7 @@ class Learner(LifecycleNode):
             phase=self.phase, iteration=p.iteration, iterations=self.config["iterations"], last_return=last,
             recovery="n/a" if last is None or not self._references.done() else recovery_text(last, self.references),
             guard="off" if guard is None else guard.status(), update_seconds=self.update_seconds,
-            rejected=self.rejected, stale_segments=self.stale)
+            rejected=self.rejected, stale_segments=self.stale, refused=self.refusals.values())
         self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
 
 

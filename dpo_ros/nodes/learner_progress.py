@@ -30,8 +30,11 @@ class LearnerProgress:
             self.iteration, self.version, self.history = state["iteration"], state["version"], state["history"]
             self.next_segment = state["next_episode"]
             agent.dpo.theta = np.asarray(state["theta"], float)
+            agent.loop.batches = self.iteration  # the loop's step after the run's last batch ends on the incumbent
             if agent.loop.guard is not None:
                 agent.loop.guard.load_state_dict(state["guard"])
+            if agent.loop.excitation is not None and state.get("excitation") is not None:
+                agent.loop.excitation.load_state_dict(state["excitation"])
             if state["grid_low"] is not None:
                 agent.dpo.grid.set_bounds(np.asarray(state["grid_low"]), np.asarray(state["grid_high"]))
         self.batch = store.episodes(self.iteration)  # segment index (or first step of a window) -> record
@@ -39,11 +42,18 @@ class LearnerProgress:
             self.next_segment = max(self.next_segment, max(self.batch) + 1)
         self.versions = store.load_versions()  # every policy version the controller announced: the audit's key
 
-    def add_version(self, data) -> None:
-        version = int(data[0])
+    def add_version(self, version: int, theta: np.ndarray) -> None:
+        """A version the controller announced (decoded, and from the controller: ``wire_guard``); the first
+        announcement of a version is its θ."""
         if version not in self.versions:
-            self.versions[version] = list(data[1:])
+            self.versions[version] = np.asarray(theta, float).tolist()
             self.store.save_versions(self.versions)
+
+    def other_versions(self, record: dict) -> Optional[list[int]]:
+        """The policy versions that ran a segment when they are not exactly the one in force, else None: such a
+        segment (a second learner's θ, or the old θ still running) is not this iteration's evidence."""
+        ran = sorted(set(record["versions"][record["versions"] >= 0].tolist()))
+        return None if ran == [self.version] else ran
 
     @property
     def done(self) -> bool:
@@ -60,24 +70,30 @@ class LearnerProgress:
             "theta": self.agent.theta.tolist(),
             "grid_low": None if grid.low is None else grid.low.tolist(),
             "grid_high": None if grid.high is None else grid.high.tolist(), "history": self.history,
-            "guard": None if self.agent.loop.guard is None else self.agent.loop.guard.state_dict()})
+            "guard": None if self.agent.loop.guard is None else self.agent.loop.guard.state_dict(),
+            "excitation": None if self.agent.loop.excitation is None else self.agent.loop.excitation.state_dict()})
 
     def record(self, rollout: Rollout, step: Step, theta_before: np.ndarray, proposed: np.ndarray, accepted: bool,
                reason: str, update_seconds: float, sample_seconds: float) -> float:
-        """Close the iteration; a θ the controller did not take is undone in the learner too. Its mean return."""
+        """Close the iteration; a θ the controller did not take is undone in the learner and its guard too (the
+        robot runs on with ``theta_before``: a refused rollback leaves the anchor undeployed). Its mean return."""
+        refused = not accepted and not np.array_equal(proposed, theta_before)
         if accepted:
             self.version += 1
-        elif not np.array_equal(proposed, theta_before):
-            self.agent.dpo.theta = theta_before  # the controller keeps the old θ: so does the learner
+        elif refused:
+            self.agent.loop.deployment_refused(theta_before, reason)
         mean_return = float(np.mean(self.setup.returns(rollout)))
         self.store.save_theta_record(self.iteration, {
             "iteration": self.iteration, "theta": proposed.tolist(), "accepted": accepted, "reason": reason,
+            "refused": f"the controller refused this {step.decision}: {reason}" if refused else None,
             "version": self.version, "return": mean_return, "update_seconds": update_seconds,
             "decision": step.decision, "guard_reason": step.reason,
             "report": None if step.report is None else step.report.as_dict()})
         h = self.history
         entry, calibrated = step_records(self.iteration, step)
         h["guard"] += [entry] if entry else []
+        if self.agent.loop.excitation is not None:
+            h["excitation"] = self.agent.loop.excitation.counts()
         h["calibration"] += [calibrated] if calibrated else []
         h["return"].append(mean_return)
         h["update_seconds"].append(update_seconds)
