@@ -2,6 +2,8 @@
 a fresh re-measure, evidence only for the θ that ran the batch."""
 import numpy as np
 import pytest
+from hypothesis import example, given, settings
+from hypothesis import strategies as st
 
 from dpo_ros.adaptation import AdaptationLoop, Guard, GuardConfig
 from dpo_ros.adaptation.guard import batch_statistics
@@ -34,6 +36,30 @@ def test_small_harmful_candidates_cannot_add_up():
     assert min(r.worst_drift for r in runs) > -INCUMBENT_LOSS_BOUND
     assert np.mean([r.drift for r in runs]) > -0.02 and np.mean([r.drift < -0.05 for r in runs]) < 0.1
     assert min(r.ran.min() for r in runs) >= -0.01 * DEFAULT.max_candidate_batches - INCUMBENT_LOSS_BOUND
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-2.0, 2.0), min_size=1, max_size=40))
+@example([-0.6, 0.36, -0.345, -0.345])  # CUSUM 2.875, promoted (0.95), re-measured: rejected at 4.15, not from 0
+def test_a_trial_runs_on_only_while_every_stretch_of_it_is_within_the_stated_loss_bound(means):
+    # The rule's bound: while a trial runs, every stretch of n of its batches falls short of the incumbent's mean
+    # by less than cusum_h × σ + n × drop / 2 in all (σ: one batch mean's SE, 0.2 here) — whatever the trial's
+    # θs do, walks, promotions and re-measures included. The batch that breaks it ends the trial.
+    guard, _ = started()
+    incumbent, sigma = guard.evidence.mean, 0.2
+    theta, trial = np.ones(1), []
+    guard.deploy(theta)
+    for k, mean in enumerate(means):
+        verdict = guard.observe(theta, batch(mean))
+        trial.append(mean)
+        stretches = np.cumsum(incumbent - np.array(trial)[::-1])  # the newest n batches' shortfall, n = 1, 2, …
+        within = np.all(stretches < DEFAULT.cusum_h * sigma + np.arange(1, len(trial) + 1) * DEFAULT.drop / 2)
+        assert verdict.reason.startswith("rejected") == (not within)  # the CUSUM is the largest stretch's
+        if verdict.decision == "rollback" or guard.trial is None:  # rejected, expired, or confirmed
+            return
+        if verdict.action == "derive":
+            theta = np.full(1, k + 2.0)
+            guard.deploy(theta)
 
 
 def test_candidates_from_the_incumbent_alone_lose_even_less():
@@ -95,17 +121,58 @@ def test_candidates_are_rejected_or_expire_and_the_incumbent_holds_longer_after_
     assert gaps == [1, 2, 4, 4, 4]  # doubling per failure in a row, up to max_hold
 
 
-def test_a_promotion_is_re_measured_on_fresh_batches_and_refused_when_they_fall_short():
+def test_a_promotion_is_re_measured_on_fresh_batches_and_the_trial_walks_on_when_they_fall_short():
     guard, theta0 = started()
     before = list(guard.evidence.means)
     guard.deploy(np.ones(1))
     assert guard.observe(np.ones(1), batch(1.0)).decision == "promote"  # a lucky batch selects it
     for _ in range(DEFAULT.remeasure - 1):
         assert guard.observe(np.ones(1), batch(-0.1)).decision == "continue"
-    verdict = guard.observe(np.ones(1), batch(-0.1))  # its fresh batches: below the incumbent
-    assert verdict.decision == "rollback" and verdict.reason.startswith("not confirmed")
-    np.testing.assert_array_equal(guard.incumbent, theta0)
-    assert guard.evidence.means == before  # the incumbent's evidence is intact and has none of the candidate's
+    verdict = guard.observe(np.ones(1), batch(-0.1))  # its fresh batches: below the incumbent, within the CUSUM
+    assert verdict.action == "derive" and verdict.reason.startswith("not confirmed")
+    np.testing.assert_array_equal(verdict.theta, np.ones(1))  # the walk goes on from the promoted θ ...
+    np.testing.assert_array_equal(guard.incumbent, theta0)  # ... and the incumbent is unchanged
+    assert guard.evidence.means == before  # its evidence intact, with none of the candidate's
+    assert guard.counts["promotions"] == 1 and guard.counts["confirmed"] == 0 and guard.failures == 0
+    cusum = guard.cusum
+    guard.deploy(np.full(1, 2.0))  # the trial's next θ: the CUSUM goes on over the whole walk
+    assert guard.kind == "candidate" and guard.cusum == cusum > 0
+    assert guard.observe(np.full(1, 2.0), batch(-0.1)).decision == "update" and guard.cusum > cusum
+
+
+def test_the_sequential_test_runs_over_the_re_measure_too():
+    # A θ promoted on one lucky batch whose fresh batches fall 1.5 below the incumbent is rejected on the first
+    # of them: a promotion buys no batches below the incumbent.
+    guard, theta0 = started()
+    guard.deploy(np.ones(1))
+    assert guard.observe(np.ones(1), batch(1.0)).decision == "promote"
+    verdict = guard.observe(np.ones(1), batch(-1.5))
+    assert verdict.decision == "rollback" and verdict.reason.startswith("rejected: CUSUM")
+    np.testing.assert_array_equal(verdict.theta, theta0)
+
+
+def test_a_trial_expires_after_max_candidate_batches_without_a_promotion():
+    # Neutral batches (0.0 against the incumbent's 0.0): never rejected, never promoted; the count of batches
+    # starts again at a promotion.
+    config = GuardConfig(max_candidate_batches=5)
+    guard, theta0 = started(config)
+    decisions = []
+    for k in range(1, 6):
+        guard.deploy(np.full(1, float(k)))
+        decisions.append(guard.observe(np.full(1, float(k)), batch(0.0)).decision)
+    assert decisions == ["update"] * 4 + ["rollback"] and guard.counts["expired"] == 1
+    guard, theta0 = started(config)
+    guard.deploy(np.ones(1))
+    guard.observe(np.ones(1), batch(0.0))
+    guard.deploy(np.full(1, 2.0))
+    assert guard.observe(np.full(1, 2.0), batch(1.0)).decision == "promote"
+    decisions = [guard.observe(np.full(1, 2.0), batch(0.0)).decision for _ in range(config.remeasure)]
+    assert decisions[-1] == "update"  # not confirmed: walks on, 3 batches since the promotion
+    guard.deploy(np.full(1, 3.0))
+    assert guard.observe(np.full(1, 3.0), batch(0.0)).decision == "update"  # the 4th since the promotion
+    guard.deploy(np.full(1, 4.0))
+    assert guard.observe(np.full(1, 4.0), batch(0.0)).decision == "rollback"  # the 5th: 7 in the whole trial
+    assert guard.counts["expired"] == 1
 
 
 def test_a_confirmed_promotion_counts_only_its_fresh_batches_and_resets_the_backoff():

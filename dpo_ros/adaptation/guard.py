@@ -204,20 +204,14 @@ class Guard:
 
     def _judge_candidate(self) -> Verdict:
         cfg, trial, inc = self.config, self.trial_evidence, self.evidence
-        sigma = math.sqrt(np.mean(inc.variances + trial.variances))  # one batch mean's standard error
-        if sigma == 0.0:
-            sigma = 1.0
-        self.cusum = max(0.0, self.cusum + (inc.mean - trial.means[-1] - cfg.drop / 2) / sigma)
+        rejected = self._cusum_rejects()
+        if rejected:
+            return rejected
         diff = trial.mean - inc.mean
         se = math.sqrt(trial.variance + inc.variance)
         lower = diff - cfg.promote_z * se
-        if self.cusum >= cfg.cusum_h:
-            self.counts["rollbacks"] += 1
-            return self._fail("rollback", f"rejected: CUSUM {self.cusum:.2f} ≥ {cfg.cusum_h:g} after {len(trial)} "
-                                          f"batch(es) averaging {trial.mean:.3f} against the incumbent's "
-                                          f"{inc.mean:.3f}")
         if lower > cfg.margin:
-            self.kind, self.trial_evidence = "promoted", Evidence()
+            self.kind, self.trial_evidence, self.trial_batches = "promoted", Evidence(), 0
             self.counts["promotions"] += 1
             return Verdict("deploy", self.trial.copy(), "promote", self._note(
                 f"promoted: lower bound {lower:.3f} of the candidate's {len(trial)} batch(es) over the incumbent "
@@ -233,15 +227,36 @@ class Guard:
             return Verdict("derive", self.trial.copy(), "update")
         return Verdict("deploy", self.trial.copy(), "continue")
 
+    def _cusum_rejects(self) -> Optional[Verdict]:
+        """The trial's newest batch into its CUSUM (every batch of the trial, its re-measures included); the
+        rejection when it reaches the threshold."""
+        cfg, trial, inc = self.config, self.trial_evidence, self.evidence
+        sigma = math.sqrt(np.mean(inc.variances + trial.variances))  # one batch mean's standard error
+        if sigma == 0.0:
+            sigma = 1.0
+        self.cusum = max(0.0, self.cusum + (inc.mean - trial.means[-1] - cfg.drop / 2) / sigma)
+        if self.cusum < cfg.cusum_h:
+            return None
+        self.counts["rollbacks"] += 1
+        return self._fail("rollback", f"rejected: CUSUM {self.cusum:.2f} ≥ {cfg.cusum_h:g}, the {self.kind} θ's "
+                                      f"{len(trial)} batch(es) averaging {trial.mean:.3f} against the incumbent's "
+                                      f"{inc.mean:.3f}")
+
     def _judge_promoted(self) -> Verdict:
         cfg, fresh = self.config, self.trial_evidence
+        rejected = self._cusum_rejects()
+        if rejected:
+            return rejected
         if len(fresh) < cfg.remeasure:
             return Verdict("deploy", self.trial.copy(), "continue")
         old = self.evidence.mean
         se = math.sqrt(fresh.variance + self.evidence.variance)
         if fresh.mean - cfg.confirm_z * se < old:
-            return self._fail("rollback", f"not confirmed: {len(fresh)} fresh batch(es) average {fresh.mean:.3f}, "
-                                          f"less than {cfg.confirm_z:g} × SE {se:.3f} above the incumbent's {old:.3f}")
+            # Not better on fresh batches, but not rejected by the CUSUM either: the trial walks on from it.
+            self.kind, self.walking = "candidate", True
+            return Verdict("derive", self.trial.copy(), "update", self._note(
+                f"not confirmed: {len(fresh)} fresh batch(es) average {fresh.mean:.3f}, less than "
+                f"{cfg.confirm_z:g} × SE {se:.3f} above the incumbent's {old:.3f}; the trial walks on from it"))
         self.incumbent, self.evidence = self.trial, fresh
         self._end_trial()
         self.failures, self.hold = 0, 0

@@ -26,7 +26,16 @@ class ToyRun:
     drift: float  # the final incumbent's true value minus θ0's
     worst_drift: float  # the lowest true value any incumbent of the run had, minus θ0's
     ran: np.ndarray  # the true value of the θ that ran each batch, minus θ0's
+    shortfall: np.ndarray  # the incumbent's true value minus the θ's that ran each batch (0 for its own)
     counts: dict  # the guard's counts
+
+    def trial_losses(self) -> np.ndarray:
+        """Each trial's true cumulative loss against the incumbent: the sum of the shortfall over its batches (a
+        trial is a stretch of batches not run by the incumbent; one of the incumbent's separates any two)."""
+        on_trial = self.shortfall != 0.0
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], on_trial.astype(int), [0]])))
+        sums = np.concatenate([[0.0], np.cumsum(self.shortfall)])
+        return sums[edges[1::2]] - sums[edges[0::2]]
 
 
 def toy_run(config: GuardConfig, gain: Callable[[np.random.Generator], float], seed: int, batches: int = 100,
@@ -34,9 +43,11 @@ def toy_run(config: GuardConfig, gain: Callable[[np.random.Generator], float], s
     """Drive the real Guard as the adaptation loop does; θ is a one-element label, its true value a table."""
     rng = np.random.default_rng(seed)
     guard, value, theta = Guard(config), {0.0: 0.0}, np.zeros(1)
-    ran, worst = [], 0.0
+    ran, shortfall, worst = [], [], 0.0
     for _ in range(batches):
         ran.append(value[theta[0]])
+        incumbent = theta if guard.incumbent is None else guard.incumbent
+        shortfall.append(value[incumbent[0]] - value[theta[0]] if theta[0] != incumbent[0] else 0.0)
         verdict = guard.observe(theta, rng.normal(value[theta[0]], EPISODE_SD, episodes))
         theta = verdict.theta
         if verdict.action == "derive":
@@ -44,7 +55,7 @@ def toy_run(config: GuardConfig, gain: Callable[[np.random.Generator], float], s
             value[theta[0]] = value[verdict.theta[0]] + gain(rng)
             guard.deploy(theta)
         worst = min(worst, value[guard.incumbent[0]])
-    return ToyRun(value[guard.incumbent[0]], worst, np.array(ran), dict(guard.counts))
+    return ToyRun(value[guard.incumbent[0]], worst, np.array(ran), np.array(shortfall), dict(guard.counts))
 
 
 def toy_rates(config: GuardConfig, gain, seeds=range(300), batches: int = 100) -> dict:
@@ -52,12 +63,14 @@ def toy_rates(config: GuardConfig, gain, seeds=range(300), batches: int = 100) -
     total = {k: sum(r.counts[k] for r in runs) for k in runs[0].counts}
     per_candidate = max(total["candidates"], 1)
     drift = np.array([r.drift for r in runs])
+    losses = np.concatenate([r.trial_losses() for r in runs])
     return {"candidates_per_run": total["candidates"] / len(runs),
             "promoted_per_candidate": total["confirmed"] / per_candidate,
             "rejected_per_candidate": total["rollbacks"] / per_candidate,
             "drift_mean": float(drift.mean()), "worst_drift": float(min(r.worst_drift for r in runs)),
             "runs_below_-0.05": float(np.mean(drift < -0.05)),
-            "last10_mean": float(np.mean([r.ran[-10:].mean() for r in runs]))}
+            "last10_mean": float(np.mean([r.ran[-10:].mean() for r in runs])),
+            "worst_trial_loss": float(losses.max(initial=0.0)), "trial_loss_mean": float(losses.mean()) if len(losses) else 0.0}
 
 
 def _batches(config: dict, seed: int, theta: np.ndarray):
@@ -120,7 +133,9 @@ def run(seeds=range(100, 104), iterations: int = 100) -> None:
         print(f"guard toy, {name} (300 seeds × 100 batches): {r['candidates_per_run']:.1f} candidates per run, "
               f"promoted {r['promoted_per_candidate']:.3f} and rejected {r['rejected_per_candidate']:.3f} per "
               f"candidate; incumbent drift mean {r['drift_mean']:+.3f}, worst {r['worst_drift']:+.3f}, "
-              f"{r['runs_below_-0.05'] * 100:.1f} % of runs below −0.05; last 10 batches {r['last10_mean']:+.3f}",
+              f"{r['runs_below_-0.05'] * 100:.1f} % of runs below −0.05; last 10 batches {r['last10_mean']:+.3f}; "
+              f"a trial's cumulative loss against the incumbent: mean {r['trial_loss_mean']:.3f}, worst "
+              f"{r['worst_trial_loss']:.3f}",
               flush=True)
     total = robot_rates(seeds, iterations, guard)
     per = max(total["candidates"], 1)
