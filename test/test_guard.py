@@ -382,3 +382,10 @@ def test_the_loop_returns_to_an_executed_theta_and_skips_the_update():
     np.testing.assert_array_equal(step.theta, executed[0])  # θ0, already executed: no new kind of action
     np.testing.assert_array_equal(loop.theta, executed[0])
     assert not np.array_equal(executed[-1], executed[0])  # the candidate did move θ
+
+
+def test_the_toys_trial_losses_sum_each_stretch_of_batches_off_the_incumbent():
+    from dpo_ros.bench.guard_rates import ToyRun
+
+    run = ToyRun(0.0, 0.0, np.zeros(7), np.array([0.0, 0.1, 0.2, 0.0, 0.3, 0.0, -0.5]), {})
+    np.testing.assert_allclose(run.trial_losses(), [0.3, 0.3, -0.5])

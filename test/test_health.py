@@ -48,8 +48,10 @@ LEARNING = dict(state="active", phase="collecting", iteration=4, iterations=10, 
     ({}, OK, "collecting, iteration 4/10"),
     ({"state": "inactive", "rejected": "theta step 2 exceeds max_theta_step 1"}, WARN, "inactive: learning paused"),
     ({"rejected": "theta step 2 exceeds max_theta_step 1"}, WARN, "rejected the last θ: theta step 2"),
-    ({"guard": "holding the anchor (2/10 batches), anchor mean 3.1 over 5 batch(es)"}, WARN, "guard: holding"),
-    ({"guard": "rolled back to the anchor, anchor mean 3.1 over 4 batch(es)"}, WARN, "guard: rolled back"),
+    ({"guard": "holding the incumbent (2 batch(es) to go), incumbent mean 3.100 ± 0.100 over 5 batch(es)"}, WARN,
+     "guard: holding"),
+    ({"guard": "candidate on trial (2 batch(es), CUSUM 1.20), incumbent mean 3.100 ± 0.100 over 5 batch(es)"}, OK,
+     "collecting, iteration 4/10"),
     ({"stale_segments": 2, "state": "inactive"}, ERROR, "2 batch segment(s) in a row ran another policy version"),
 ])
 def test_learner_levels(change, level, words):

@@ -31,7 +31,8 @@ class ToyRun:
 
     def trial_losses(self) -> np.ndarray:
         """Each trial's true cumulative loss against the incumbent: the sum of the shortfall over its batches (a
-        trial is a stretch of batches not run by the incumbent; one of the incumbent's separates any two)."""
+        trial is a stretch of batches with a shortfall; one of the incumbent's separates any two, and a θ worth
+        exactly the incumbent's value, costing nothing, splits a stretch without changing the sums)."""
         on_trial = self.shortfall != 0.0
         edges = np.flatnonzero(np.diff(np.concatenate([[0], on_trial.astype(int), [0]])))
         sums = np.concatenate([[0.0], np.cumsum(self.shortfall)])
@@ -70,7 +71,8 @@ def toy_rates(config: GuardConfig, gain, seeds=range(300), batches: int = 100) -
             "drift_mean": float(drift.mean()), "worst_drift": float(min(r.worst_drift for r in runs)),
             "runs_below_-0.05": float(np.mean(drift < -0.05)),
             "last10_mean": float(np.mean([r.ran[-10:].mean() for r in runs])),
-            "worst_trial_loss": float(losses.max(initial=0.0)), "trial_loss_mean": float(losses.mean()) if len(losses) else 0.0}
+            "worst_trial_loss": float(losses.max()) if len(losses) else 0.0,
+            "trial_loss_mean": float(losses.mean()) if len(losses) else 0.0}
 
 
 def _batches(config: dict, seed: int, theta: np.ndarray):

@@ -63,7 +63,7 @@ def learner_health(*, state: str, phase: str, iteration: int, iterations: int, l
         level, message = WARN, f"{state}: learning paused (no batch counted, no update pushed)"
     elif rejected:
         level, message = WARN, f"the controller rejected the last θ: {rejected}"
-    elif guard.startswith(("holding", "rolled back")):
+    elif guard.startswith("holding"):  # Guard.status: the incumbent held after a failed trial
         level, message = WARN, f"guard: {guard}"
     elif refused:
         level, message = WARN, _refused_message(refused)
