@@ -243,33 +243,35 @@ def progress_of(tmp_path, agent, returns=(1.0, 1.0)):
 
 
 def test_a_refused_rollback_undoes_theta_and_leaves_the_guard_measuring_the_theta_in_force(tmp_path):
-    anchor, candidate = np.zeros((2, 9)), np.full((2, 9), 3.0)
-    agent = Agent(anchor)
+    incumbent, candidate = np.zeros((2, 9)), np.full((2, 9), 3.0)
+    agent = Agent(incumbent)
     guard = agent.loop.guard
-    guard.observe(anchor, np.array([3.9, 4.1]))  # the first batch: the anchor's
+    for _ in range(guard.config.min_evidence):
+        verdict = guard.observe(incumbent, np.array([3.9, 4.1]))  # the incumbent's batches
+    assert verdict.action == "derive"
+    guard.deploy(candidate)
     agent.dpo.theta = candidate.copy()
-    for mean in (1.0, 1.1):
-        assert guard.observe(candidate, np.array([mean - 0.1, mean + 0.1])).action == "learn"
     verdict = guard.observe(candidate, np.array([0.9, 1.1]))
-    assert verdict.action == "rollback" and guard.refresh
+    assert verdict.decision == "rollback" and np.array_equal(verdict.theta, incumbent)
     agent.dpo.theta = verdict.theta.copy()  # what AdaptationLoop.step does on a rollback
     progress = progress_of(tmp_path, agent)
     step = Step(verdict.theta, "rollback", verdict.reason, None)
     progress.record(None, step, candidate, verdict.theta, False, "theta step 3 exceeds max_theta_step 1", 0.1, 1.0)
     assert np.array_equal(agent.theta, candidate) and agent.theta is not candidate  # the robot runs the candidate
-    assert not guard.refresh and guard.refused == 1  # its next batch is not the anchor's own
-    assert "1 deployment(s) refused, last: theta step 3" in guard.status()
+    assert guard.counts["refused"] == 1 and guard.trial is None  # its next batch is nobody's evidence
+    assert "1 deployment(s) refused" in guard.status()
     assert progress.version == 0 and progress.iteration == 1
     record = RunStore(tmp_path).root / "thetas" / "0000.json"
     assert "the controller refused this rollback: theta step 3" in record.read_text()
     state = RunStore(tmp_path).load_state()
-    assert state["guard"]["refused"] == 1 and not state["guard"]["refresh"] and state["theta"] == candidate.tolist()
-    resumed = Agent(anchor)
+    assert state["guard"]["counts"]["refused"] == 1 and state["theta"] == candidate.tolist()
+    resumed = Agent(incumbent)
     progress_of(tmp_path, resumed)
-    assert resumed.loop.guard.refused == 1 and np.array_equal(resumed.theta, candidate)
-    anchor_batches = len(guard.anchor.means)
-    guard.observe(candidate, np.array([0.9, 1.1]))  # the candidate's batch: not added to the anchor's evidence
-    assert len(guard.anchor.means) == anchor_batches
+    assert resumed.loop.guard.counts["refused"] == 1 and np.array_equal(resumed.theta, candidate)
+    assert resumed.loop.batches == 1  # the run's length counts on from the iterations done
+    incumbent_batches = len(guard.evidence)
+    assert guard.observe(candidate, np.array([0.9, 1.1])).decision == "rollback"  # the candidate's batch ...
+    assert len(guard.evidence) == incumbent_batches  # ... is not added to the incumbent's evidence
 
 
 def test_an_accepted_theta_is_a_new_version_and_an_unchanged_one_changes_nothing(tmp_path):
@@ -296,9 +298,10 @@ def test_the_first_announcement_of_a_version_is_its_theta_and_a_segment_of_anoth
 def test_the_loop_hands_a_refusal_to_the_guard_and_takes_the_theta_in_force():
     agent = Agent(np.ones((2, 9)))
     in_force = np.zeros((2, 9))
-    agent.loop.guard.refresh = True
+    agent.loop.guard.deploy(np.full((2, 9), 2.0))  # a candidate the controller then refuses
     agent.loop.deployment_refused(in_force, "no")
-    assert np.array_equal(agent.theta, in_force) and agent.theta is not in_force and not agent.loop.guard.refresh
+    assert np.array_equal(agent.theta, in_force) and agent.theta is not in_force
+    assert agent.loop.guard.trial is None and agent.loop.guard.counts["refused"] == 1
     Agent(np.ones((2, 9)), guard=False).loop.deployment_refused(in_force, "no")  # no guard: θ only
 
 

@@ -27,7 +27,8 @@ class DPOAgent:
         guard, excitation = config.get("guard", {}), config.get("excitation", {})
         self.loop = AdaptationLoop(self.dpo, Guard(GuardConfig(**guard)) if guard.get("enabled") else None,
                                    Excitation(ExcitationConfig(**excitation), self.dpo.config.max_step,
-                                              setup.theta0.shape) if excitation.get("enabled") else None)
+                                              setup.theta0.shape) if excitation.get("enabled") else None,
+                                   config.get("iterations"))
         self.last_step: Optional[Step] = None
 
     @property

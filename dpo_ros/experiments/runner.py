@@ -63,9 +63,14 @@ def run_seed(config: dict, seed: int, progress=None) -> dict:
             progress.put((seed, iteration, curves["return"][-1], curves["failures"][-1], learned - sampled))
     references = setup.references() if setup.references is not None else {}
     excitation = getattr(getattr(agent, "loop", None), "excitation", None)
-    return {"seed": seed, "curves": curves, "thetas": thetas, "visitation": visits, "references": references,
-            "guard": guard_log, "calibration": calibration,
-            "excitation": None if excitation is None else excitation.counts()}
+    result = {"seed": seed, "curves": curves, "thetas": thetas, "visitation": visits, "references": references,
+              "guard": guard_log, "calibration": calibration,
+              "excitation": None if excitation is None else excitation.counts()}
+    guard = getattr(getattr(agent, "loop", None), "guard", None)
+    if guard is not None:  # the run ended on the guard's incumbent: its evidence, and its return measured afresh
+        measured = setup.evaluate(guard.incumbent) if setup.evaluate is not None else {}
+        result["incumbent"] = {**guard.incumbent_summary(), **measured}
+    return result
 
 
 def summarise(config: dict, results: list[dict]) -> dict:
@@ -108,6 +113,13 @@ def summarise(config: dict, results: list[dict]) -> dict:
         if note:
             summary["summary"]["recovery_note"] = note
         summary["summary"]["final_minus_prefault"] = final - summary["reference"]["prefault_return"]
+        if all("return" in r.get("incumbent", {}) for r in results):
+            incumbent = float(np.mean([r["incumbent"]["return"] for r in results]))
+            summary["summary"]["incumbent_return"] = incumbent
+            summary["summary"]["incumbent_recovery"] = recovery(incumbent, summary["reference"])[0]
+            summary["summary"]["incumbent_minus_prefault"] = incumbent - summary["reference"]["prefault_return"]
+    if all("incumbent" in r for r in results):
+        summary["incumbent_per_seed"] = [r["incumbent"] for r in results]
     if results[0]["visitation"]:
         summary["visitation"] = {k: np.mean([r["visitation"][k] for r in results], axis=0).tolist()
                                  for k in results[0]["visitation"]}

@@ -61,7 +61,7 @@ DRAIN_PERIOD_S = 0.02  # the hidden readers' fallback drain: the learner is off 
 UPDATE_NICENESS = 10
 SERVICE_TYPES = {"reset": Trigger, "proceed": Trigger, "get_parameters": GetParameters,
                  "set_parameters": SetParameters}
-NOTES = {"rollback": "  (rollback)", "hold": "  (holding)", "excite": "  (excitation)"}
+NOTES = {"rollback": "  (rollback)", "excite": "  (excitation)"}
 
 
 class Learner(LifecycleNode):

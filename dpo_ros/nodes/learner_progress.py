@@ -30,6 +30,7 @@ class LearnerProgress:
             self.iteration, self.version, self.history = state["iteration"], state["version"], state["history"]
             self.next_segment = state["next_episode"]
             agent.dpo.theta = np.asarray(state["theta"], float)
+            agent.loop.batches = self.iteration  # the loop's step after the run's last batch ends on the incumbent
             if agent.loop.guard is not None:
                 agent.loop.guard.load_state_dict(state["guard"])
             if agent.loop.excitation is not None and state.get("excitation") is not None:
