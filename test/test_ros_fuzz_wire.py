@@ -22,16 +22,18 @@ def bringup_args(out, domain, iterations=3):
 def test_a_malformed_transition_on_the_latched_history_does_not_end_the_run(tmp_path):
     """One 3-value Float64MultiArray on ``transitions`` (transient-local: every learner that starts is handed it)."""
     out, domain = tmp_path / "run", new_domain()
+    refusal = "refused a transitions message from /intruder"
 
     def plant(node):
         pub = node.create_publisher(Float64MultiArray, "transitions", HISTORY_QOS)
         pub.publish(Float64MultiArray(data=[1.0, 2.0, 3.0]))
-        return lambda: False, lambda: True  # the history reaches every reader whenever it matches
+        # the world waits until the learner, which must discover this node first, has been handed the message
+        return lambda: False, lambda: refusal in (out / "logs" / "learner.log").read_text()
 
-    code, output = run_bringup_beside(bringup_args(out, domain), domain, plant)
+    code, output = run_bringup_beside(bringup_args(out, domain), domain, plant, hold="sim_bridge.node")
     assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
     assert json.loads((out / "thetas_seed0.json").read_text()) == offline_run(3)[0]
-    assert "refused a transitions message from /intruder" in (out / "logs" / "learner.log").read_text()
+    assert refusal in (out / "logs" / "learner.log").read_text()
 
 
 def stamp_of(step):

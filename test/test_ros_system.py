@@ -656,29 +656,30 @@ def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
     assert error.message.startswith("stalled: waited") and "for ~/reset or ~/proceed (from the learner)" in error.message
 
 
-def run_bringup_beside(args, probe_domain, act, timeout=240):
+def run_bringup_beside(args, probe_domain, act, timeout=240, hold="dpo_ros.nodes.learner"):
     """Run bringup while another node plays on its domain: ``act(node)`` returns (step, ready); step() is called
     every probe spin. The other node exists before bringup starts any node, and once the first iteration is
-    done the world is held (the learner stopped, so the simulator waits at the end of the episode) until
-    ready(), i.e. until the other node's endpoints are matched: the rest of the run happens with it in place,
-    however long discovery takes (the run's --wait-timeout must be 0). A stopped process takes no part in
-    discovery, so the learner, which none of the other node's topics need, is the one held."""
+    done the world is held (the process ``hold`` stopped) until ready(), i.e. until the other node's endpoints
+    are matched: the rest of the run happens with it in place, however long discovery takes (the run's
+    --wait-timeout must be 0). A stopped process takes no part in discovery, so by default the learner, which
+    none of the other node's topics need, is the one held (the simulator then waits at the end of the episode);
+    when the learner is the reader to match, hold the simulator (``sim_bridge.node``) instead."""
     bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
-    learner = None
+    held = None
     try:
         with probe_node(probe_domain, "intruder") as (node, spin_until):
             step, ready = act(node)
             lines = read_to_first_iteration(bringup)
-            learner = child(bringup.pid, "dpo_ros.nodes.learner")
-            os.kill(learner, signal.SIGSTOP)
+            held = child(bringup.pid, hold)
+            os.kill(held, signal.SIGSTOP)
             assert spin_until(lambda: (step() or ready()) or bringup.poll() is not None), "never matched"
-            os.kill(learner, signal.SIGCONT)
+            os.kill(held, signal.SIGCONT)
             spin_until(lambda: step() or bringup.poll() is not None, timeout)
         output = "".join(lines) + bringup.communicate(timeout=60)[0]
     finally:
-        if learner is not None:
+        if held is not None:
             with contextlib.suppress(ProcessLookupError):
-                os.kill(learner, signal.SIGCONT)
+                os.kill(held, signal.SIGCONT)
         bringup.kill()
     return bringup.returncode, output
 
