@@ -63,13 +63,17 @@ COMPARED_PRESET = {"robot-adaptation": "dpo-thesis"}
 # one idle 2-core machine on 2026-12-17 beside ours (issue 24): (task, model, L_Δ) → {recorded batch: ms}.
 AUTHORS_MS = {("minigolf", "delta", 0.0): {"iteration 0": 572.0, "iteration 20": 279.0},
               ("minigolf", "interval", 0.3): {"iteration 0": 20_900.0}}
+# Ours at 2d899b2 in the same side-by-side timing (issue 24), wall ms on the idle machine.
+OURS_2D899B2_MS = {("minigolf", "delta", 0.0): {"iteration 0": 17.6, "iteration 20": 8.5},
+                   ("minigolf", "interval", 0.3): {"iteration 0": 3_110.0}}
 
 
-def authors_reference(config: dict, batch_name: str):
-    """The authors' figure for this task, model and recorded batch, or None."""
+def authors_reference(config: dict, batch_name: str, table: dict = AUTHORS_MS):
+    """The recorded figure (``table``: the authors' or ours at 2d899b2) for this task, model and recorded
+    batch, or None."""
     dpo = config["dpo"]
     lipschitz = float(dpo.get("lipschitz", 0.0)) if dpo["model"] == "interval" else 0.0
-    return AUTHORS_MS.get((config["task"], dpo["model"], lipschitz), {}).get(batch_name)
+    return table.get((config["task"], dpo["model"], lipschitz), {}).get(batch_name)
 
 
 def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple = ()) -> dict:
@@ -85,13 +89,14 @@ def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple 
               f"median ms: {phases} | numpy argsort of the same size {r['argsort_same_size_ms']:.2f} ms "
               f"(update / argsort = {r['ratio_to_argsort']:.1f}) | process peak RSS so far {_peak_rss_gb():.2f} GB",
               flush=True)
-        reference = authors_reference(config, name)
+        reference, before = authors_reference(config, name), authors_reference(config, name, OURS_2D899B2_MS)
         if reference is not None:
             r["authors_ms"] = reference
-            print(f"{task} {name}, against the authors' update ({reference:.0f} ms, idle machine, issue 24): ours "
-                  f"{r['median_ms']['total']:.2f} ms wall (×{reference / r['median_ms']['total']:.1f}), "
-                  f"{r['median_ms']['total_cpu']:.2f} ms CPU (×{reference / r['median_ms']['total_cpu']:.1f})",
-                  flush=True)
+            wall, cpu = r["median_ms"]["total"], r["median_ms"]["total_cpu"]
+            print(f"{task} {name}, against the recorded idle-machine updates of issue 24, the authors' "
+                  f"{reference:.0f} ms and ours at 2d899b2 {before:.1f} ms: now {wall:.2f} ms wall "
+                  f"(×{reference / wall:.1f} the authors', ×{before / wall:.2f} 2d899b2's), {cpu:.2f} ms CPU "
+                  f"(×{reference / cpu:.1f}, ×{before / cpu:.2f}); a loaded machine inflates both", flush=True)
         baseline = model_baselines.compare(config, setup, batch, repeats)
         if baseline is not None:
             r["model_baseline"] = baseline
