@@ -18,10 +18,13 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
+from .config_files import task_interface_path
 from .core import LinearPolicy
+from .interface import RobotInterface, load_interface
 from .nodes.run_store import RunStore, read_json
 
 
@@ -37,11 +40,13 @@ def excitation_versions(store: RunStore, versions: dict[int, np.ndarray]) -> set
     return found
 
 
-def audit_run(run_dir: Path) -> dict:
+def audit_run(run_dir: Path, robot: Optional[RobotInterface] = None) -> dict:
+    """The audit of a run of ``robot`` (default: the robot-adaptation task's interface)."""
+    robot = robot or load_interface(task_interface_path())
     store = RunStore(Path(run_dir))
-    versions = {v: np.asarray(theta, float).reshape(2, 9) for v, theta in store.load_versions().items()}
+    versions = {v: np.asarray(theta, float).reshape(robot.theta_shape) for v, theta in store.load_versions().items()}
     excitation = excitation_versions(store, versions)
-    policy = LinearPolicy(9, -np.ones(2), np.ones(2))
+    policy = LinearPolicy(robot.observation_dim, robot.action_low, robot.action_high)
     checked = mismatches = unexplained = excitation_commands = 0
     worst = 0.0
     for _, _, record in store.all_episodes():
@@ -68,15 +73,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m dpo_ros.audit", description=__doc__.split("\n\n")[0])
     parser.add_argument("run_dir", nargs="?")
     parser.add_argument("--bag", help="a run's rosbag2 bag directory (RUN_DIR/bag): audit what the simulator executed")
+    parser.add_argument("--interface", help="the robot interface file (default: the robot-adaptation task's)")
     args = parser.parse_args(argv)
+    robot = load_interface(args.interface or task_interface_path())
     if args.bag:
-        return _report_bag(Path(args.bag))
+        return _report_bag(Path(args.bag), robot)
     if args.run_dir is None:
         parser.error("give RUN_DIR or --bag BAG_DIR")
     if not (Path(args.run_dir) / "policy_versions.json").exists():
         print(f"error: {args.run_dir} is not a dpo_ros ROS run directory (no policy_versions.json)", file=sys.stderr)
         return 2
-    result = audit_run(Path(args.run_dir))
+    result = audit_run(Path(args.run_dir), robot)
     print(json.dumps(result, indent=1))
     print(f"{result['commands_checked']} commands recomputed: {result['mismatches']} mismatches, "
           f"{result['random_actions']} actions drawn at random; {result['excitation_commands']} of them by "
@@ -84,13 +91,13 @@ def main(argv=None) -> int:
     return 0 if result["random_actions"] == 0 else 1
 
 
-def _report_bag(bag: Path) -> int:
+def _report_bag(bag: Path, robot: RobotInterface) -> int:
     if not (bag / "metadata.yaml").exists():
         print(f"error: {bag} is not a rosbag2 bag (no metadata.yaml)", file=sys.stderr)
         return 2
     from .bag_audit import audit_bag
 
-    result = audit_bag(bag)
+    result = audit_bag(bag, robot)
     print(json.dumps(result, indent=1))
     print(f"{result['commands_executed']} executed commands: {result['commands_checked']} recomputed, "
           f"{result['holds']} holds, {result['mismatches']} mismatches, {result['random_actions']} actions no "

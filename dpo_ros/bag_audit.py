@@ -1,12 +1,13 @@
 """Recompute every command the simulator executed from a run's rosbag2 bag alone (``audit --bag``).
 
 The bag holds what crossed the wire: the simulator's own record of each
-command it executed (``/sim_bridge/executed_cmd_vel``), the sensor messages
+command it executed (the interface's ``actions.executed`` topic, of the command type, decoded
+per the interface: ``/sim_bridge/executed_cmd_vel`` for the point robot), the sensor messages
 it published, the controller's transitions (which policy version answered
 which step) and every θ version it announced. For each executed command at
 step k the audit requires the observation the controller reported at k to be
-one the sensor topics carried at k (``observation_from_sensors`` over the
-sensor messages stamped k, as the controller assembles it) and the command to
+one the sensor topics carried at k (the robot interface's features of the
+sensor messages stamped k, as the controller assembles them) and the command to
 equal clip(θ_v s_k) for the version v it reported. A command with no
 transition at its step must be zero (a hold or a safety stop). Anything else
 is an action no deterministic policy of the run explains.
@@ -20,73 +21,77 @@ from __future__ import annotations
 
 import itertools
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
+from .config_files import task_interface_path
 from .core import LinearPolicy
-from .nodes.observation_assembler import MESSAGES, observation_or_none, readings_of
-
-EXECUTED = "/sim_bridge/executed_cmd_vel"
-
-
-def _stamp_ns(msg) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+from .interface import RobotInterface, load_interface
+from .interface.commands import CommandCodec
+from .interface.observations import ObservationDecoder, finite_or_reason
+from .interface.stamps import stamp_of
 
 
-def read_bag(bag_dir: Path) -> dict:
-    """Everything the audit needs; sensor readings as {source: {stamp ns: [distinct readings]}}."""
+def read_bag(bag_dir: Path, robot: RobotInterface) -> dict:
+    """Everything the audit needs; sensor values as {topic: {stamp ns: [distinct values]}}."""
     typestore = get_typestore(Stores.ROS2_JAZZY)
-    sensors = {source: {} for source in MESSAGES}
+    decoder, codec = ObservationDecoder(robot), CommandCodec(robot.actions)
+    sensors = {f"/{topic}": {} for topic in robot.observation_topics}
+    executed_topic = f"/{robot.actions.executed}"
     transitions, versions, executed, counts = [], {}, [], {}
     with Reader(bag_dir) as reader:
         for connection, _, raw in reader.messages():
             topic = connection.topic
             counts[topic] = counts.get(topic, 0) + 1
-            if topic.lstrip("/") not in sensors and topic not in (EXECUTED, "/transitions", "/policy_updates"):
+            if topic not in sensors and topic not in (executed_topic, "/transitions", "/policy_updates"):
                 continue
             try:
                 msg = typestore.deserialize_cdr(raw, connection.msgtype)
             except SerdeError:
                 counts["undecodable"] = counts.get("undecodable", 0) + 1
                 continue
-            if topic == EXECUTED:
-                executed.append((_stamp_ns(msg), np.array([msg.twist.linear.x, msg.twist.angular.z])))
+            if topic == executed_topic:
+                executed.append((stamp_of(msg), codec.decode(msg)))
             elif topic == "/transitions":
                 transitions.append(np.asarray(msg.data, dtype=np.float64))
             elif topic == "/policy_updates":
-                versions.setdefault(int(msg.data[0]), np.asarray(msg.data[1:], dtype=np.float64).reshape(2, 9))
+                versions.setdefault(int(msg.data[0]),
+                                    np.asarray(msg.data[1:], dtype=np.float64).reshape(robot.theta_shape))
             else:
-                readings = readings_of(topic.lstrip("/"), msg)
-                seen = sensors[topic.lstrip("/")].setdefault(_stamp_ns(msg), [])
-                if not any(all(np.array_equal(r[k], readings[k], equal_nan=True) for k in r) for r in seen):
-                    seen.append(readings)
+                values = decoder.values(topic[1:], msg)
+                seen = sensors[topic].setdefault(stamp_of(msg), [])
+                if not any(np.array_equal(v, values, equal_nan=True) for v in seen):
+                    seen.append(values)
     return {"sensors": sensors, "transitions": transitions, "versions": versions, "executed": executed,
             "counts": counts}
 
 
-def _carried(sensors: dict, t_ns: int, observation: np.ndarray) -> bool:
+def _carried(sensors: dict, decoder: ObservationDecoder, t_ns: int, observation: np.ndarray) -> bool:
     """Whether some combination of the sensor messages stamped ``t_ns`` assembles to ``observation``."""
-    candidates = [sensors[source].get(t_ns, []) for source in MESSAGES]
-    for combination in itertools.product(*candidates):
-        readings = {key: value for part in combination for key, value in part.items()}
-        assembled, _ = observation_or_none(readings)
+    topics = list(decoder.readers)
+    for combination in itertools.product(*(sensors[f"/{topic}"].get(t_ns, []) for topic in topics)):
+        assembled, _ = finite_or_reason(decoder.vector(dict(zip(topics, combination))))
         if assembled is not None and np.array_equal(assembled, observation):
             return True
     return False
 
 
-def audit_bag(bag_dir: Path) -> dict:
-    data = read_bag(Path(bag_dir))
+def audit_bag(bag_dir: Path, robot: Optional[RobotInterface] = None) -> dict:
+    """The audit of a bag of ``robot`` (default: the robot-adaptation task's interface)."""
+    robot = robot or load_interface(task_interface_path())
+    data = read_bag(Path(bag_dir), robot)
     # The control step: every stamp of the simulator's own record is a whole number of steps.
     stamps = np.array([t for t, _ in data["executed"]], dtype=np.int64)
     dt_ns = int(np.gcd.reduce(stamps)) if stamps.size > 1 else 1
     transitions = {}
     for row in data["transitions"]:
         transitions.setdefault(int(row[0]), row)
-    policy = LinearPolicy(9, -np.ones(2), np.ones(2))
+    n = robot.observation_dim
+    policy, decoder = LinearPolicy(n, robot.action_low, robot.action_high), ObservationDecoder(robot)
     checked = mismatches = unexplained = holds = 0
     for t_ns, action in data["executed"]:
         row = transitions.get(t_ns // dt_ns)
@@ -97,14 +102,15 @@ def audit_bag(bag_dir: Path) -> dict:
                 unexplained += 1
             continue
         theta = data["versions"].get(int(row[1]))
-        if theta is None or not _carried(data["sensors"], t_ns, row[2:11]):
+        if theta is None or not _carried(data["sensors"], decoder, t_ns, row[2:2 + n]):
             unexplained += 1
             continue
         checked += 1
-        if not np.array_equal(policy.act(theta, row[None, 2:11])[0], action):
+        if not np.array_equal(policy.act(theta, row[None, 2:2 + n])[0], action):
             mismatches += 1
     counts = data["counts"]
     return {"commands_executed": len(data["executed"]), "commands_checked": checked, "mismatches": mismatches,
             "unexplained": unexplained, "holds": holds, "random_actions": mismatches + unexplained,
             "versions_recorded": len(data["versions"]),
-            "cmd_vel_not_executed": counts.get("/cmd_vel", 0) - len(data["executed"]), "message_counts": counts}
+            "cmd_vel_not_executed": counts.get(f"/{robot.actions.topic}", 0) - len(data["executed"]),
+            "message_counts": counts}

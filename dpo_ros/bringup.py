@@ -30,10 +30,14 @@ import numpy as np
 
 from sim_bridge.world import WORLD_KEYS, WorldConfig
 
-from .experiments.agents import DPO_VARIANTS
-from .experiments.config import ConfigError, resolve_with_options
-from .experiments.setups import robot_theta0
+from .config_files import config_interface_path
+from .experiments.plots import plot_learning_figure
+from .experiments.setups import robot_references
 from .experiments.show import show_run
+from .interface import InterfaceError, RobotInterface, load_interface
+from .learning.agent import DPO_VARIANTS
+from .learning.config import ConfigError, resolve_with_options
+from .learning.robot_task import theta0_of
 from .lifecycle_manager import TransitionFailed, bring_down, bring_up
 from .nodes.ros_common import LAUNCHER_ENV
 from .nodes.run_store import RunStore
@@ -47,18 +51,30 @@ BACKGROUND_NICENESS = {"recorder": 5}  # the control loop comes first (the learn
 
 
 def build_config(args) -> dict:
-    """The task config with the user's --set values; --iterations and --batch-mode only when given."""
-    config = resolve_with_options("robot-adaptation", args.algo, args.set or [], {
+    """The task config with the user's --set values; --iterations, --batch-mode and --interface only when given."""
+    config = resolve_with_options(args.task, args.algo, args.set or [], {
         "iterations": ("--iterations", args.iterations), "batch.mode": ("--batch-mode", args.batch_mode)})
+    if args.interface:
+        config["interface"] = str(Path(args.interface).resolve())
     config["seed"] = args.seed
     return config
 
 
+def write_references(store: RunStore, config: dict, robot: RobotInterface) -> None:
+    """The run's references.json, from offline runs of the simulated robot (the learner, which has no simulator,
+    reads it; a resumed run keeps the one it has)."""
+    path = store.root / "references.json"
+    if not path.exists():
+        path.write_text(json.dumps(robot_references(config, int(config["seed"]), theta0_of(config, robot))))
+
+
 def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float,
-                  wait_timeout: float = 60.0, record: bool = True, resume: dict | None = None) -> dict[str, list[str]]:
+                  wait_timeout: float = 60.0, record: bool = True, resume: dict | None = None,
+                  robot: RobotInterface | None = None) -> dict[str, list[str]]:
     """The node processes' command lines; ``resume`` (``RunStore.resume_point``) continues a stored run: the
     controller with its θ and version (and every version the run executed, so rollbacks to them pass), the
-    simulator past its episodes and steps."""
+    simulator past its episodes and steps. ``robot``: the interface (default: the one the config names)."""
+    robot = robot or load_interface(config_interface_path(config))
     py = [sys.executable, "-m"]
     batch, lockstep = config["batch"], mode == "lockstep"
     # Lockstep: the world holds after every episode (episodic) or batch segment (continuous) until the learner
@@ -67,12 +83,14 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
     settings = task_world(config)
     world = [arg for key in WORLD_KEYS for arg in ("-p", f"{key}:={json.dumps(settings[key])}")]
     resume = resume or {"theta": None, "version": 0, "episode": 0, "step": 0}
-    theta = np.ravel(resume["theta"] or robot_theta0(config["policy"]["theta0"])).tolist()
+    theta = np.ravel(resume["theta"] or theta0_of(config, robot)).tolist()
     dt = WorldConfig.from_dict(settings).control_period_ns / 1e9
+    interface = ["-p", f"interface:={robot.path}", "-p", f"dt:={dt}"]
     commands = {  # start order
-        "recorder": py + ["dpo_ros.nodes.recorder", "--ros-args", "-p", f"bag:={run_dir / 'bag'}"],
-        "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true",
-                            "-p", f"theta:={json.dumps(theta)}", "-p", f"dt:={dt}",
+        "recorder": py + ["dpo_ros.nodes.recorder", "--ros-args", "-p", f"bag:={run_dir / 'bag'}",
+                          "-p", f"interface:={robot.path}"],
+        "controller": py + ["dpo_ros.nodes.controller", "--ros-args", "-p", "use_sim_time:=true", *interface,
+                            "-p", f"theta:={json.dumps(theta)}",
                             "-p", f"wait_for_command_readers:={IDENTIFIED_READERS + record}",
                             "-p", f"first_version:={resume['version']}",
                             "-p", f"executed_versions:={RunStore(run_dir).versions_path}",
@@ -83,7 +101,7 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
                             "-p", f"wait_timeout:={float(wait_timeout)}",
                             "-p", f"wait_for_subscribers:={IDENTIFIED_READERS + record}", *world,
                             "-p", f"first_episode:={resume['episode']}", "-p", f"first_step:={resume['step']}"],
-        "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true",
+        "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true", *interface,
                          "-p", f"run_dir:={run_dir}", "-p", f"sim_holds:={str(lockstep).lower()}"],
     }
     if not record:
@@ -173,6 +191,7 @@ def take_down(manager, processes: dict) -> None:
 def run(args) -> int:
     out = Path(args.out)
     requested = build_config(args)  # before anything is written: a bad command line leaves no run directory
+    load_interface(config_interface_path(requested))  # ... nor a broken interface file
     store = RunStore(out)
     config, resume = store.load_config(), None
     if config is None:
@@ -186,18 +205,20 @@ def run(args) -> int:
         resume = store.resume_point()
         print(f"resuming the run in {out} at policy version {resume['version']}, episode {resume['episode']} (its "
               "stored config wins over the command line; the world goes on from a new start)", flush=True)
+    robot = load_interface(config_interface_path(config))
+    write_references(store, config, robot)
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     env = ros_environment(args.domain_id)
     commands = node_commands(config, out, args.mode, args.realtime_factor, args.wait_timeout, not args.no_recorder,
-                             resume)
+                             resume, robot)
     with session(args.domain_id, "bringup") as manager:
         clash = sorted(manager.node_names(DISCOVERY_S) & {f"/{name}" for name in commands})
         if clash:
             print(f"error: ROS domain {args.domain_id} already has nodes named {', '.join(clash)}; stop them or pick "
                   "another --domain-id", file=sys.stderr, flush=True)
             return 2
-        print(f"robot-adaptation over ROS 2 ({args.mode}, {config['batch']['mode']}), seed {config['seed']}, "
+        print(f"{config['task']} ({robot.robot}, {robot.path.name}) over ROS 2 ({args.mode}, {config['batch']['mode']}), seed {config['seed']}, "
               f"{config['iterations']} iterations, domain {args.domain_id} -> {out}\n"
               f"operate it with: python -m dpo_ros.ctl --domain-id {args.domain_id} status | pause | resume | hold | "
               "release | fault DEG | param get|set NODE NAME [VALUE]", flush=True)
@@ -221,6 +242,7 @@ def run(args) -> int:
             take_down(manager, processes)
     if code == 0 and (out / "summary.json").exists():
         seconds = time.monotonic() - started
+        plot_learning_figure([out], out / "figure.png", title=f"{config['task']} over ROS 2, seed {config['seed']}")
         print(f"drew {show_run(out)[0]}", flush=True)
         return _report(out, seconds)
     return code
@@ -241,6 +263,7 @@ def _report(out: Path, seconds: float) -> int:
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m dpo_ros.bringup", description=__doc__.split("\n\n")[0])
     parser.add_argument("task", choices=["robot-adaptation"])
+    parser.add_argument("--interface", help="the robot interface file (default: the one the task config names)")
     parser.add_argument("--iterations", type=int, help="DPO iterations (default: the task config's iterations)")
     parser.add_argument("--out", required=True, help="run directory (an unfinished one is resumed)")
     parser.add_argument("--seed", type=int, default=0)
@@ -264,7 +287,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     try:
         return run(args)
-    except ConfigError as err:
+    except (ConfigError, InterfaceError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 

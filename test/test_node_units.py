@@ -41,7 +41,7 @@ def reward_msg(step, reward=0.5, episode=2.0, in_episode=3.0, nanosec_offset=0):
 ])
 def test_a_transition_that_no_controller_sends_is_malformed(data, words):
     with pytest.raises(MalformedMessage, match=None) as err:
-        decode_transition(data)
+        decode_transition(data, 9, 2)
     assert words in str(err.value)
 
 
@@ -92,7 +92,7 @@ def guard_with_clock():
 def test_the_guard_uses_only_what_the_configured_publisher_sent_and_decodes():
     refusals, log, _ = guard_with_clock()
     used = []
-    callback = refusals.guarded("transitions", "/controller", decode_transition, used.append, "feeds the learner")
+    callback = refusals.guarded("transitions", "/controller", lambda d: decode_transition(d, 9, 2), used.append, "feeds the learner")
     good = encode_transition(5, 1, np.zeros(9), np.zeros(2))
     for msg, source in ((good, "/intruder"), (good, None), ([1.0, 2.0, 3.0], "/controller"),
                         (Undecodable("truncated"), "/controller"), (good, "/controller")):
@@ -360,11 +360,11 @@ def test_executed_thetas_recognise_exactly_the_bits_of_a_version_run():
 
 # -- boundaries the mutation run found untested ------------------------------------------
 def test_the_first_step_and_version_zero_decode():
-    assert decode_transition(encode_transition(0, 0, np.zeros(9), np.zeros(2)))[:2] == (0, 0)
+    assert decode_transition(encode_transition(0, 0, np.zeros(9), np.zeros(2)), 9, 2)[:2] == (0, 0)
     assert decode_reward(reward_msg(0, 0.0, 0.0, 0.0), DT) == (0, 0.0, 0, 0)
     assert decode_policy_update(encode_policy_update(0, np.zeros(18)), 18)[0] == 0
     with pytest.raises(MalformedMessage, match="transition contains NaN"):
-        decode_transition([1.0, 0.0] + [float("nan")] * 11)
+        decode_transition([1.0, 0.0] + [float("nan")] * 11, 9, 2)
 
 
 def test_a_malformed_message_is_logged_with_its_noun_and_reason_and_the_log_period_counts_from_the_last_line():

@@ -5,12 +5,10 @@ import numpy as np
 import pytest
 
 from dpo_ros.nodes.episode_assembly import assemble, rollout_arrays
-from dpo_ros.nodes.observation_assembler import ObservationAssembler, observation_or_none
 from dpo_ros.nodes.run_store import RunStore
 from dpo_ros.nodes.theta_validation import validate_theta
 from dpo_ros.nodes.wire import (MalformedMessage, decode_command, decode_transition, encode_transition,
                                 fill_command, step_to_time, time_to_step)
-from sim_bridge.world import World
 
 CURRENT = np.arange(18, dtype=float).reshape(2, 9)
 
@@ -93,7 +91,7 @@ def test_malformed_commands_are_refused_with_a_reason(msg, message):
 
 def test_transition_round_trip_is_exact():
     obs, act = np.random.default_rng(1).normal(size=9), np.array([0.1, -0.7])
-    step, version, obs2, act2 = decode_transition(encode_transition(123456, 7, obs, act))
+    step, version, obs2, act2 = decode_transition(encode_transition(123456, 7, obs, act), 9, 2)
     assert (step, version) == (123456, 7)
     np.testing.assert_array_equal(obs2, obs)
     np.testing.assert_array_equal(act2, act)
@@ -105,54 +103,6 @@ def test_stamps_map_to_control_steps_exactly():
         assert time_to_step(*step_to_time(step, dt), dt) == step
     with pytest.raises(MalformedMessage):
         time_to_step(0, 10_000_001, dt)
-
-
-def readings_of(world):
-    r = world.sensor_readings()
-    return {"imu": {"accelerometer": r["accelerometer"], "gyro": r["gyro"]},
-            "magnetic_field": {"magnetometer": r["magnetometer"]}, "velocity": {"velocimeter": r["velocimeter"]},
-            "goal_compass": {"compass": r["compass"]}}
-
-
-def test_assembler_joins_by_exact_stamp_in_any_order():
-    world = World(seed=3)
-    world.reset()
-    first = readings_of(world)
-    world.step([1.0, 0.5])
-    second = readings_of(world)
-    asm = ObservationAssembler()
-    # interleaved: step 2's messages arrive between step 1's
-    assert asm.add("imu", 1, first["imu"]) is None
-    assert asm.add("imu", 2, second["imu"]) is None
-    assert asm.add("magnetic_field", 2, second["magnetic_field"]) is None
-    assert asm.add("velocity", 1, first["velocity"]) is None
-    assert asm.add("magnetic_field", 1, first["magnetic_field"]) is None
-    stamp, readings = asm.add("goal_compass", 1, first["goal_compass"])
-    assert stamp == 1
-    assert {k: v.tolist() for k, v in readings.items()} == {k: v.tolist() for d in first.values() for k, v in d.items()}
-    assert asm.add("velocity", 2, second["velocity"]) is None
-    assert asm.add("goal_compass", 2, second["goal_compass"])[0] == 2
-    # a late message of an older stamp is dropped, not completed
-    assert asm.add("imu", 1, first["imu"]) is None and not asm.pending
-
-
-def test_assembled_readings_give_the_thesis_observation_written_by_hand():
-    asm = ObservationAssembler()
-    asm.add("imu", 7, {"accelerometer": [1.0, 2.0, 3.0], "gyro": [4.0, 5.0, 6.0]})
-    asm.add("magnetic_field", 7, {"magnetometer": [7.0, 8.0, 9.0]})
-    asm.add("velocity", 7, {"velocimeter": [10.0, 11.0, 12.0]})
-    _, readings = asm.add("goal_compass", 7, {"compass": [0.6, 0.8]})
-    # accel x, y | compass cos, sin | gyro z | magnetometer x, y | velocimeter x, y
-    np.testing.assert_array_equal(observation_or_none(readings)[0], [1, 2, 0.6, 0.8, 6, 7, 8, 10, 11])
-
-
-def test_nan_reading_gives_no_observation_and_a_reason():
-    world = World(seed=3)
-    world.reset()
-    r = world.sensor_readings()
-    r["gyro"] = np.array([0.0, 0.0, np.nan])
-    obs, reason = observation_or_none(r)
-    assert obs is None and "finite" in reason
 
 
 def test_episode_assembly_pairs_rewards_and_next_observations():

@@ -1,6 +1,7 @@
 # Robot Adaptation, thesis §6.3 and Table 6.8: the factory policy after a 20° goal-compass fault.
 # Every key can be overridden with --set section.key=value.
 task: robot-adaptation
+interface: interfaces/point_robot.yaml  # the robot as the nodes see it (docs/robots.md)
 iterations: 100
 env:                      # sim_bridge.world.WorldConfig
   frame_skip: 10          # 10 × 2 ms physics steps per control step (50 Hz)

@@ -1,33 +1,24 @@
 """Turn a resolved config into the task, policy, grid and learner of one run."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import replace
 from functools import partial
-from typing import Any, Callable, Optional
+from typing import Callable
 
 import numpy as np
 import yaml
 
-from ..config_files import config_dir
-from ..core import DPO, DPOConfig, LinearPolicy, RBFPolicy, StateGrid, TaskModel, TransitionModelConfig
+from ..config_files import config_dir, config_interface_path
+from ..core import LinearPolicy, RBFPolicy
+from ..interface import load_interface
+from ..learning.agent import TaskSetup, dpo_config, make_dpo, make_grid  # noqa: F401 (the experiments' names)
+from ..learning.robot_task import interface_setup
 from ..tasks.double_integrator import DoubleIntegrator, DoubleIntegratorConfig
 from ..tasks.minigolf import Minigolf, MinigolfConfig
 from ..tasks.robot import RobotAdaptation
-from ..tasks.rollout import Rollout, rollout
+from ..tasks.rollout import rollout
 
 FACTORY_POLICY_FILE = "robot_factory_policy.yaml"
-
-
-@dataclass
-class TaskSetup:
-    env: Any
-    policy: Any
-    theta0: np.ndarray
-    task_model: TaskModel
-    episodes: int  # episodes per batch, as the behaviour sees them
-    collect: Callable[[Callable, np.random.Generator], Rollout]
-    returns: Callable[[Rollout], np.ndarray]  # the per-episode returns a summary reports
-    references: Optional[Callable[[], dict]] = None  # task-specific reference returns for this seed
 
 
 def minigolf_setup(config: dict, seed: int) -> TaskSetup:
@@ -55,22 +46,13 @@ def load_factory_theta() -> np.ndarray:
         return np.asarray(yaml.safe_load(fh)["theta"], float)
 
 
-def robot_theta0(value) -> np.ndarray:
-    return load_factory_theta() if value == "factory" else np.asarray(value, float)
-
-
 def robot_setup(config: dict, seed: int) -> TaskSetup:
+    """The learner's view of the robot (its interface file) with the simulated world that collects the batches."""
     b = config["batch"]
+    shared = interface_setup(config, load_interface(config_interface_path(config)))
     env = RobotAdaptation(config["env"], seed, b["episodes"], b["steps"], b["mode"])
-    policy = LinearPolicy(env.state_dim, env.action_low, env.action_high)
-    theta0 = robot_theta0(config["policy"]["theta0"])
-    rewards = config["dpo"].get("rewards", "cell")
-    if rewards not in ("cell", "own"):
-        raise ValueError(f"dpo.rewards must be cell or own, got {rewards!r}")
-    return TaskSetup(env=env, policy=policy, theta0=policy.check_theta(theta0),
-                     task_model=TaskModel(own_rewards=rewards == "own"),
-                     episodes=env.episodes_per_batch, collect=lambda behaviour, rng: env.collect(behaviour),
-                     returns=env.segment_returns, references=partial(robot_references, config, seed, theta0))
+    return replace(shared, env=env, collect=lambda behaviour, rng: env.collect(behaviour),
+                   references=partial(robot_references, config, seed, shared.theta0))
 
 
 def robot_references(config: dict, seed: int, theta: np.ndarray) -> dict:
@@ -100,35 +82,3 @@ def task_setup(config: dict, seed: int = 0) -> TaskSetup:
     except KeyError:
         raise ValueError(f"unknown task {config['task']!r}; choose one of {', '.join(TASKS)}") from None
     return make(config, seed)
-
-
-def make_grid(config: dict) -> StateGrid:
-    g = config["grid"]
-    return StateGrid(g["bins"], g.get("low"), g.get("high"), sink=g.get("sink", False))
-
-
-def dpo_config(config: dict, gamma: float, horizon: int | None) -> DPOConfig:
-    d = config["dpo"]
-    lip_per_dim = d.get("lipschitz_per_dim")
-    model = TransitionModelConfig(name=d["model"], lipschitz=d.get("lipschitz", 0.0),
-                                  a_matrix=_tuple_rows(d.get("a_matrix")),
-                                  lipschitz_per_dim=None if lip_per_dim is None else tuple(lip_per_dim),
-                                  solver_workers=d.get("solver_workers", 1))
-    return DPOConfig(gamma=gamma, alpha=d["alpha"], lam=d["lam"], model=model, horizon=horizon,
-                     epsilon=d["epsilon"], tie_tolerance=d["tie_tolerance"], projection_steps=d["projection_steps"],
-                     projection_patience=d["projection_patience"], projection_targets=d["projection_targets"],
-                     predict=d.get("predict", False), max_step=d.get("max_step"),
-                     projection=d.get("projection", "exact"))
-
-
-def make_dpo(config: dict, setup: TaskSetup) -> DPO:
-    gamma = setup.env.gamma
-    horizon = config["dpo"].get("horizon") or (setup.env.horizon if gamma >= 1 else None)
-    return DPO(setup.policy, setup.theta0, make_grid(config), dpo_config(config, gamma, horizon), setup.task_model)
-
-
-def _tuple_rows(matrix):
-    """Rows of A as nested tuples; None and the string "estimate" pass through."""
-    if matrix is None or isinstance(matrix, str):
-        return matrix
-    return tuple(tuple(float(v) for v in row) for row in matrix)

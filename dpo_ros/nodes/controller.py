@@ -5,7 +5,7 @@ A managed (lifecycle) node with the standard ``~/change_state`` and
 it answers every observation with a zero command (hold), which is not a
 policy action and is not published as a transition. Active: the policy.
 Shutting down ends the process. It acts only on sensor data published by
-``sim_node`` (publisher identity, ``publisher_identity``); data from any other
+the interface's publishers of each topic (publisher identity, ``publisher_identity``); data from any other
 node is refused and counted. ``/diagnostics`` at 1 Hz (``health``).
 
 θ is the DOUBLE_ARRAY parameter ``theta`` (row-major ``theta_rows`` ×
@@ -15,7 +15,9 @@ rejected one is answered with its reason and changes nothing. An accepted θ
 takes effect at the next control step under a new policy version, announced
 on the latched ``policy_updates`` topic. Every policy action is published on
 ``transitions`` (step, version, observation, action) for the learner and the
-audit. If sensor data goes stale for ``stale_timeout`` wall seconds or an
+audit. The robot is the interface file of the ``interface`` parameter (default: the robot-adaptation task
+config's, ``dpo_ros.interface``): θ's shape and the factory θ, the observation topics and how they are joined
+into one observation per step, the allowed publishers, the command message. If sensor data goes stale for ``stale_timeout`` wall seconds or an
 observation holds NaN/Inf, the controller commands zero and says so; it
 resumes when valid data returns. Those safety stops are not policy actions
 and are not published as transitions. A lockstep simulator holding for the
@@ -33,56 +35,75 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from sensor_msgs.msg import Imu, MagneticField
-from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from std_msgs.msg import Float64MultiArray, Header
 
+from ..config_files import task_interface_path
 from ..core import LinearPolicy
-from ..experiments.setups import load_factory_theta
-from .observation_assembler import ObservationAssembler, observation_or_none, readings_of
+from ..interface import load_interface
+from ..interface.alignment import make_join
+from ..interface.commands import CommandCodec
+from ..interface.fields import message_class
+from ..interface.observations import ObservationDecoder, finite_or_reason
+from ..interface.stamps import stamp_of
 from .publisher_identity import IdentifiedSubscription
 from .health import controller_health
 from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS,
-                         diagnostic_array, spin_main, stamp_ns)
+                         diagnostic_array, qos_named, spin_main, stamp_ns)
 from .run_store import read_versions
 from .theta_validation import executed_versions, validate_theta
-from .wire import encode_policy_update, encode_transition, fill_command
+from .wire import encode_policy_update, encode_transition
 from .wire_guard import FOREIGN, Refusals
-
-ROWS, COLS = 2, 9
 
 
 class Controller(LifecycleNode):
     def __init__(self) -> None:
         super().__init__("controller")
-        self.declare_parameter("theta_rows", ROWS, ParameterDescriptor(read_only=True, description="actions"))
-        self.declare_parameter("theta_cols", COLS, ParameterDescriptor(read_only=True, description="observations"))
-        self.declare_parameter("theta", load_factory_theta().ravel().tolist(), ParameterDescriptor(
+        self.declare_parameter("interface", str(task_interface_path("robot-adaptation")), ParameterDescriptor(
+            read_only=True, description="the robot interface file (docs/robots.md)"))
+        self.interface = robot = load_interface(self.get_parameter("interface").value)
+        rows, cols = robot.theta_shape
+        self.declare_parameter("theta_rows", rows, ParameterDescriptor(read_only=True, description="actions"))
+        self.declare_parameter("theta_cols", cols, ParameterDescriptor(read_only=True, description="observations"))
+        if (self.get_parameter("theta_rows").value, self.get_parameter("theta_cols").value) != (rows, cols):
+            raise ValueError(f"theta_rows × theta_cols must be the interface's {rows} × {cols} ({robot.path})")
+        factory = robot.factory_theta if robot.factory_theta is not None else np.zeros((rows, cols))
+        self.declare_parameter("theta", factory.ravel().tolist(), ParameterDescriptor(
             type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-            description="policy gains, row-major theta_rows × theta_cols: a = clip(θ s) to [-1, 1]"))
+            description="policy gains, row-major theta_rows × theta_cols: a = clip(θ s) to the action bounds "
+                        "(default: the interface's factory policy)"))
         self.declare_parameter("max_theta_step", 1.0, ParameterDescriptor(
             description="largest allowed |θ'_ij − θ_ij| of one update"))
         self.declare_parameter("stale_timeout", 0.5, ParameterDescriptor(
             description="wall seconds without a complete observation before commanding zero"))
-        self.declare_parameter("dt", 0.02, ParameterDescriptor(read_only=True, description="control step (s)"))
-        self.declare_parameter("sim_node", "sim_bridge", ParameterDescriptor(
-            read_only=True, description="the only node whose sensor data the controller acts on"))
+        self.declare_parameter("dt", robot.timing.control_period_ns / 1e9, ParameterDescriptor(
+            read_only=True, description="control step (s); default: the interface's control_period"))
+        self.declare_parameter("sim_node", "", ParameterDescriptor(read_only=True, description=(
+            "the only node whose sensor data the controller acts on, for every topic (default: the interface's "
+            "publishers)")))
         self.declare_parameter("first_version", 0, ParameterDescriptor(
             read_only=True, description="policy version of the initial θ (a run that goes on after a restart)"))
         self.declare_parameter("wait_for_command_readers", 0, ParameterDescriptor(read_only=True, description=(
             "matched cmd_vel readers before the first answer: none of them (simulator, recorder) misses one")))
         self.declare_parameter("executed_versions", "", ParameterDescriptor(read_only=True, description=(
             "a run's policy_versions.json: the versions it executed before a restart, so rollbacks to them pass")))
-        self.policy = LinearPolicy(COLS, -np.ones(ROWS), np.ones(ROWS))
-        initial, reason = validate_theta(self.get_parameter("theta").value, np.zeros((ROWS, COLS)), np.inf)
+        self.policy = LinearPolicy(cols, robot.action_low, robot.action_high)
+        self.hold = np.zeros(rows)
+        initial, reason = validate_theta(self.get_parameter("theta").value, np.zeros((rows, cols)), np.inf)
         if initial is None:
             raise ValueError(f"initial theta rejected: {reason}")
         self.theta, self.pending, self.version = initial, None, self.get_parameter("first_version").value
         # Every version's θ: a rollback to one of them is exempt from the step bound.
-        self.executed = executed_versions(self._stored_versions(), ROWS * COLS)
+        self.executed = executed_versions(self._stored_versions(), rows * cols)
         self.executed.add(initial)
         self.dt_ns = int(round(self.get_parameter("dt").value * 1e9))
-        self.sim = f"/{self.get_parameter('sim_node').value}"
+        sim = self.get_parameter("sim_node").value
+        self.publishers_of = {topic: (f"/{sim}",) if sim else tuple(f"/{n}" for n in names)
+                              for topic, names in robot.publishers.items()}
+        holding = f"{sim}/holding" if sim else robot.episodes.holding
+        self.holding = None if holding is None else (f"/{holding}", self.publishers_of.get(holding, (f"/{sim}",)))
+        self.decoder, self.codec = ObservationDecoder(robot), CommandCodec(robot.actions)
+        # A lockstep simulator repeats an unanswered observation: the answer goes again once per repeat.
+        self.repeat_topic = robot.observation_topics[-1] if robot.timing.alignment == "exact" else None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
@@ -101,17 +122,21 @@ class Controller(LifecycleNode):
 
     # -- lifecycle --------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.assembler = ObservationAssembler()
-        guarded = self.refusals.guarded
-        self.subscriptions_ = [IdentifiedSubscription(self, msg_type, topic, STREAM_QOS, guarded(
-            topic, self.sim, lambda m, t=topic: (m.header.stamp, readings_of(t, m)),
-            lambda value, t=topic: self._add(t, *value), "feeds the controller", noun=f"{topic} data"))
-            for msg_type, topic in ((Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
-                                    (Vector3Stamped, "goal_compass"))]
-        self.subscriptions_.append(IdentifiedSubscription(self, Header, f"{self.sim}/holding", STREAM_QOS, guarded(
-            f"{self.sim}/holding", self.sim, lambda m: stamp_ns(m.stamp) // self.dt_ns, self._held_at,
-            "feeds the controller")))
-        self.pub_cmd = self.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
+        robot, guarded = self.interface, self.refusals.guarded
+        self.join = make_join(robot)
+        stream = qos_named(robot.timing.qos["observations"])
+        self.subscriptions_ = [IdentifiedSubscription(self, message_class(robot.topic_type(topic)), topic, stream,
+                                                      guarded(topic, self.publishers_of[topic], lambda m, t=topic: (
+                                                          stamp_of(m), self.decoder.values(t, m)),
+                                                          lambda value, t=topic: self._add(t, *value),
+                                                          "feeds the controller", noun=f"{topic} data"))
+                               for topic in robot.observation_topics]
+        if self.holding is not None:
+            topic, publishers = self.holding
+            self.subscriptions_.append(IdentifiedSubscription(self, Header, topic, STREAM_QOS, guarded(
+                topic, publishers, lambda m: stamp_ns(m.stamp) // self.dt_ns, self._held_at, "feeds the controller")))
+        self.pub_cmd = self.create_publisher(self.codec.cls, robot.actions.topic,
+                                             qos_named(robot.timing.qos["actions"]))
         self.pub_transition = self.create_publisher(Float64MultiArray, "transitions", HISTORY_QOS)
         self.pub_update = self.create_publisher(Float64MultiArray, "policy_updates", LATCHED_QOS)
         self.pub_update.publish(Float64MultiArray(data=encode_policy_update(self.version, self.theta)))
@@ -202,48 +227,47 @@ class Controller(LifecycleNode):
         if step == self.last_step:
             self.held_until = time.monotonic() + self.get_parameter("stale_timeout").value
 
-    def _add(self, source: str, header_stamp, readings: dict) -> None:
+    def _add(self, topic: str, t_ns: int, values: tuple) -> None:
         if not self.readers_matched:  # the simulator repeats an unanswered observation: nothing is lost
             self.readers_matched = self.pub_cmd.get_subscription_count() >= self.command_readers
             if not self.readers_matched:
                 return
-        t_ns = stamp_ns(header_stamp)
-        if source == "goal_compass" and self.last_command is not None and t_ns == stamp_ns(
-                self.last_command.header.stamp):
-            self.pub_cmd.publish(self.last_command)  # the simulator repeated the step: the answer was lost
+        if topic == self.repeat_topic and self.last_command is not None and t_ns == self.last_command[0]:
+            self.pub_cmd.publish(self.last_command[1])  # the simulator repeated the step: the answer was lost
             return
-        complete = self.assembler.add(source, t_ns, readings)
+        complete = self.join.add(topic, t_ns, values)
         if complete is None:
             return
-        t_ns, all_readings = complete
+        t_ns, parts = complete
         step = t_ns // self.dt_ns
         self.last_data, self.last_step = time.monotonic(), step
-        observation, reason = observation_or_none(all_readings)
+        observation, reason = finite_or_reason(self.decoder.vector(parts))
         if observation is None:
-            self._stop(step, f"invalid sensor data at step {step}: {reason}")
+            self._stop(step, t_ns, f"invalid sensor data at step {step}: {reason}")
             return
         if self.stopped:
             self.stopped = False
             self.get_logger().info(f"valid sensor data again at step {step}: policy resumes")
         if not self.active:
-            self._command(step, np.zeros(ROWS))  # hold
+            self._command(step, t_ns, self.hold)
             return
         self._apply_pending()
         action = self.policy.act(self.theta, observation[None, :])[0]
-        self._command(step, action)
+        self._command(step, t_ns, action)
         self.pub_transition.publish(Float64MultiArray(data=encode_transition(step, self.version, observation, action)))
 
     # -- safety -----------------------------------------------------------
-    def _stop(self, step: int, why: str) -> None:
+    def _stop(self, step: int, t_ns: int, why: str) -> None:
         self.safety_stops += 1
         if not self.stopped:
             self.get_logger().warn(f"{why}; commanding zero until valid data returns")
         self.stopped = True
-        self._command(step, np.zeros(ROWS))
+        self._command(step, t_ns, self.hold)
 
-    def _command(self, step: int, action: np.ndarray) -> None:
-        self.last_command = fill_command(TwistStamped(), step, action, self.dt_ns)
-        self.pub_cmd.publish(self.last_command)
+    def _command(self, step: int, t_ns: int, action: np.ndarray) -> None:
+        """One command per completed observation (an unstamped command is paired with its step by order)."""
+        self.last_command = (t_ns, self.codec.encode(step, action, self.dt_ns))
+        self.pub_cmd.publish(self.last_command[1])
 
     def _report(self) -> None:
         health = controller_health(
@@ -259,7 +283,7 @@ class Controller(LifecycleNode):
         if self.last_step is None or not self.active:
             return  # lockstep waits for the first observation; a command now would move the robot unasked
         if idle > self.get_parameter("stale_timeout").value and not self.stopped and not self._held():
-            self._stop(self.last_step, f"no sensor data for {idle:.2f} s")
+            self._stop(self.last_step, self.last_step * self.dt_ns, f"no sensor data for {idle:.2f} s")
 
     def _held(self) -> bool:
         return time.monotonic() < self.held_until

@@ -12,8 +12,6 @@ from typing import Optional
 
 import numpy as np
 
-from .wire import ACT_DIM, OBS_DIM
-
 
 def assemble(transitions: dict, rewards: dict, first_step: int, n_steps: int) -> Optional[dict]:
     """Record of steps first_step … first_step+n_steps−1, or None while any reward is still missing."""
@@ -22,9 +20,10 @@ def assemble(transitions: dict, rewards: dict, first_step: int, n_steps: int) ->
         return None
     if int(steps[-1]) + 1 not in transitions:
         return None  # the final observation has not arrived yet
-    obs = np.full((n_steps, OBS_DIM), np.nan)
-    nxt = np.full((n_steps, OBS_DIM), np.nan)
-    act = np.full((n_steps, ACT_DIM), np.nan)
+    _, last_observation, last_action = transitions[int(steps[-1]) + 1]  # the robot's dimensions
+    obs = np.full((n_steps, len(last_observation)), np.nan)
+    nxt = np.full_like(obs, np.nan)
+    act = np.full((n_steps, len(last_action)), np.nan)
     versions = np.full(n_steps, -1, np.int64)
     alive = np.zeros(n_steps, bool)
     for i, k in enumerate(steps.tolist()):

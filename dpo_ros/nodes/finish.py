@@ -1,13 +1,13 @@
-"""What a finished ROS run leaves in its directory: summary.json, audit.json and the Figure 6.3 plot."""
+"""What a finished ROS run leaves in its directory: summary.json and audit.json (bringup adds the figures)."""
 from __future__ import annotations
 
 from ..audit import audit_run
-from ..experiments.plots import plot_learning_figure
-from ..experiments.runner import summarise, write_json_atomic
+from ..interface import RobotInterface
+from ..learning.summary import summarise, write_json_atomic
 from .run_store import RunStore
 
 
-def finish_run(store: RunStore, config: dict, history: dict, references: dict) -> dict:
+def finish_run(store: RunStore, config: dict, history: dict, references: dict, robot: RobotInterface) -> dict:
     iterations = len(history["return"])
     result = {"seed": config["seed"], "thetas": history["thetas"], "visitation": history["visitation"],
               "references": references, "guard": history.get("guard", []),
@@ -17,12 +17,10 @@ def finish_run(store: RunStore, config: dict, history: dict, references: dict) -
                          "update_seconds": history["update_seconds"], "sample_seconds": history["sample_seconds"],
                          "random_actions": [0] * iterations, "model_failed_cells": [0] * iterations}}
     summary = summarise(config, [result])
-    audit = audit_run(store.root)
+    audit = audit_run(store.root, robot)
     summary["summary"]["random_actions"] = audit["random_actions"]
     summary["audit"] = audit
     write_json_atomic(store.root / "summary.json", summary)
     write_json_atomic(store.root / "audit.json", audit)
     write_json_atomic(store.root / f"thetas_seed{config['seed']}.json", history["thetas"])
-    plot_learning_figure([store.root], store.root / "figure.png",
-                         title=f"{config['task']} over ROS 2, seed {config['seed']}")
     return summary

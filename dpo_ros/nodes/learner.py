@@ -37,17 +37,14 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from sim_bridge.world import WorldConfig
-
-from ..experiments.agents import DPOAgent
-from ..experiments.recovery import recovery_text
-from ..experiments.setups import task_setup
-from ..tasks.robot import task_world
+from ..learning.agent import DPOAgent
+from ..learning.recovery import recovery_text
+from ..learning.robot_task import interface_setup
 from ..tasks.rollout import Rollout
 from .episode_assembly import rollout_arrays
 from .finish import finish_run
 from .health import learner_health
-from .learner_parameters import declare_learner_parameters, run_config
+from .learner_parameters import declare_learner_parameters, robot_interface, run_config
 from .learner_progress import LearnerProgress
 from .publisher_identity import IdentifiedSubscription
 from .ros_common import DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, diagnostic_array, spin_main
@@ -74,9 +71,11 @@ class Learner(LifecycleNode):
         self.episodic, self.held = b["mode"] == "episodic", b["mode"] == "episodic" or value("sim_holds")
         self.segments_per_batch = int(b["episodes"]) if self.episodic else 1
         self.segment_steps = int(b["steps"]) * (1 if self.episodic else int(b["episodes"]))
-        self.setup = task_setup(self.config, int(self.config["seed"]))
+        self.robot = robot_interface(self, self.config)
+        self.setup = interface_setup(self.config, self.robot)
         self._load(store)
-        self.dt_ns = WorldConfig.from_dict(task_world(self.config)).control_period_ns
+        dt = self.get_parameter_or("dt").value
+        self.dt_ns = self.robot.timing.control_period_ns if dt is None else int(round(dt * 1e9))
         self.controller, self.sim = f"/{value('controller_node')}", f"/{value('sim_node')}"
         self.refusals = Refusals(self.get_logger().error)
         self.service_names = {name: f"/{value(node)}/{name}" for name, node in (
@@ -87,7 +86,6 @@ class Learner(LifecycleNode):
         niceness = 0 if value("sim_holds") else UPDATE_NICENESS
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dpo_update", initializer=lambda:
                                        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), niceness))
-        self._references = self.pool.submit(self.progress.references)  # offline sim runs, off the executor
         self.buffers, self.pending, self.phase = StepBuffers(), None, "unconfigured"
         self.active = self.paused = False
         self.exit_code, self.finished, self.stale, self.released, self.computed = 0, False, 0, -1, None
@@ -106,10 +104,12 @@ class Learner(LifecycleNode):
     # -- lifecycle --------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         b, size = self.buffers, self.agent.theta.size
+        actions, observations = self.agent.theta.shape
         self.wire = [IdentifiedSubscription(self, msg_type, topic, qos, self.refusals.guarded(
             topic, publisher, decode, use, "feeds the learner"), drain_period_s=DRAIN_PERIOD_S)
             for msg_type, topic, qos, publisher, decode, use in (
-                (Float64MultiArray, "transitions", HISTORY_QOS, self.controller, lambda m: decode_transition(m.data),
+                (Float64MultiArray, "transitions", HISTORY_QOS, self.controller,
+                 lambda m: decode_transition(m.data, observations, actions),
                  lambda t: b.add_transition(*t)),
                 (Vector3Stamped, "reward", HISTORY_QOS, self.sim, lambda m: decode_reward(m, self.dt_ns),
                  lambda r: b.add_reward(*r)),
@@ -284,19 +284,15 @@ class Learner(LifecycleNode):
         if step.decision in ("rollback", "kept") or step.reason:
             self.get_logger().warn(f"iteration {p.iteration - 1}: {step.decision}: {step.reason}")
         note = "  (rejected)" if self.rejected else NOTES.get(step.decision, "" if accepted else "  (unchanged)")
-        print(p.progress_line(note, self.references), flush=True)
+        print(p.progress_line(note), flush=True)
         self.batch_started = time.monotonic()
         if p.done:
             self.phase = "done"
-            finish_run(p.store, self.config, p.history, self.references)
+            finish_run(p.store, self.config, p.history, p.references(), self.robot)
             self.get_logger().info(f"run complete: {p.store.root}")
             self.finished = True
             return
         self._release()
-
-    @property
-    def references(self) -> dict:
-        return self._references.result()
 
     def _report(self) -> None:
         p, guard = self.progress, self.agent.loop.guard
@@ -304,7 +300,7 @@ class Learner(LifecycleNode):
         health = learner_health(
             state="active" if self.active else "inactive" if self.phase != "unconfigured" else "unconfigured",
             phase=self.phase, iteration=p.iteration, iterations=self.config["iterations"], last_return=last,
-            recovery="n/a" if last is None or not self._references.done() else recovery_text(last, self.references),
+            recovery="n/a" if last is None or p.references() is None else recovery_text(last, p.references()),
             guard="off" if guard is None else guard.status(), update_seconds=self.update_seconds,
             rejected=self.rejected, stale_segments=self.stale, refused=self.refusals.values())
         self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))

@@ -6,8 +6,10 @@ from pathlib import Path
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.parameter import Parameter
 
-from ..experiments.agents import DPO_VARIANTS
-from ..experiments.config import resolve_with_options
+from ..config_files import DEFAULT_TASK, config_interface_path
+from ..interface import RobotInterface, load_interface
+from ..learning.agent import DPO_VARIANTS
+from ..learning.config import resolve_with_options
 from .run_store import RunStore
 
 BATCH_MODES = ("episodic", "continuous")
@@ -19,6 +21,9 @@ def declare_learner_parameters(node, run_dir: str) -> None:
         node.declare_parameter(name, value, ParameterDescriptor(read_only=True, description=description))
 
     declare("run_dir", run_dir, "run directory (required)")
+    declare("task", DEFAULT_TASK, "the task config (config/tasks) of a new run")
+    declare("interface", "", "the robot interface file (default: the one the task config names)")
+    declare("dt", Parameter.Type.DOUBLE, "control step (s); default: the interface's control_period")
     declare("seed", 0, "world seed of the run (references, summary)")
     # No defaults: a parameter the user did not set leaves the task config's value (and `set`) alone.
     declare("iterations", Parameter.Type.INTEGER, "default: the config's")
@@ -34,6 +39,11 @@ def declare_learner_parameters(node, run_dir: str) -> None:
     declare("settle_seconds", 1.0, "wall seconds to take in topic history before acting (after a restart)")
 
 
+def robot_interface(node, config: dict) -> RobotInterface:
+    """The ``interface`` parameter's file, else the one the run's task config names."""
+    return load_interface(node.get_parameter("interface").value or config_interface_path(config))
+
+
 def run_config(node) -> tuple[RunStore, dict]:
     """The run directory's store and config: the stored one on resume, else resolved from the parameters."""
     value = lambda name: node.get_parameter(name).value  # noqa: E731
@@ -46,7 +56,7 @@ def run_config(node) -> tuple[RunStore, dict]:
             raise ValueError(f"learner algo must be one of {', '.join(DPO_VARIANTS)} (deterministic), "
                              f"got {value('algo')!r}")
         given = lambda name: node.get_parameter_or(name).value  # noqa: E731 (None: not set)
-        config = resolve_with_options("robot-adaptation", value("algo"), [s for s in value("set") if s], {
+        config = resolve_with_options(value("task"), value("algo"), [s for s in value("set") if s], {
             "iterations": ("parameter iterations", given("iterations")),
             "batch.mode": ("parameter batch_mode", given("batch_mode"))}, set_name="parameter set")
         config["seed"] = int(value("seed"))

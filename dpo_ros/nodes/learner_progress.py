@@ -12,8 +12,7 @@ from typing import Optional
 import numpy as np
 
 from ..adaptation import Step, step_records
-from ..experiments.recovery import recovery_text
-from ..experiments.setups import robot_references
+from ..learning.recovery import recovery_text
 from ..tasks.rollout import Rollout
 from .run_store import RunStore, read_json, write_json
 
@@ -40,6 +39,7 @@ class LearnerProgress:
         if self.batch:  # segments stored after the last state: collected already (unused for windows)
             self.next_segment = max(self.next_segment, max(self.batch) + 1)
         self.versions = store.load_versions()  # every policy version the controller announced: the audit's key
+        self._references = read_json(self.references_path)
 
     def add_version(self, version: int, theta: np.ndarray) -> None:
         """A version the controller announced (decoded, and from the controller: ``wire_guard``); the first
@@ -77,6 +77,7 @@ class LearnerProgress:
         """Close the iteration; a θ the controller did not take is undone in the learner and its guard too (the
         robot runs on with ``theta_before``: a refused rollback leaves the anchor undeployed). Its mean return."""
         refused = not accepted and not np.array_equal(proposed, theta_before)
+        self._take_first_batch_references(rollout)
         if accepted:
             self.version += 1
         elif refused:
@@ -106,20 +107,43 @@ class LearnerProgress:
         self.save()
         return mean_return
 
-    def references(self) -> dict:
-        """θ0's return without and with the fault on this seed's episodes (offline sim runs, cached in the run)."""
-        cached = self.store.root / "references.json"
-        refs = read_json(cached)
-        if refs is None:
-            refs = robot_references(self.config, int(self.config["seed"]), np.asarray(self.history["thetas"][0]))
-            write_json(cached, refs)
-        return refs
+    @property
+    def references_path(self):
+        return self.store.root / "references.json"
 
-    def progress_line(self, note: str, references: dict) -> str:
-        ret, seconds = self.history["return"][-1], self.history["update_seconds"][-1]
+    def references(self) -> Optional[dict]:
+        """θ0's return without and with the fault: the run's references.json — in simulation bringup writes it
+        from offline runs of the task config before the learner starts — else, on a robot without a simulator,
+        from the first batch once it is in (``first_batch_references``); None until then."""
+        return self._references
+
+    def _take_first_batch_references(self, rollout: Rollout) -> None:
+        if self._references is None and self.iteration == 0:
+            self._references = first_batch_references(self.setup.returns(rollout), self.config.get("reference", {}))
+            write_json(self.references_path, self._references)
+
+    def progress_line(self, note: str) -> str:
+        ret, seconds, references = self.history["return"][-1], self.history["update_seconds"][-1], self._references
+        recovery = "   n/a" if references is None else recovery_text(ret, references)
         return (f"iter {self.iteration:>4}/{self.config['iterations']}  return {ret:7.3f}  "
-                f"recovery {recovery_text(ret, references)}  update {seconds * 1000:7.1f} ms  "
+                f"recovery {recovery}  update {seconds * 1000:7.1f} ms  "
                 f"θ version {self.version}{note}")
 
     def last_return(self) -> Optional[float]:
         return self.history["return"][-1] if self.history["return"] else None
+
+
+def first_batch_references(segment_returns: np.ndarray, reference: dict) -> dict:
+    """References without a simulator: the post-fault reference is θ0 on the robot as it is, the segments of the
+    first batch (iteration 0 always runs θ0); the pre-fault one is the task config's ``reference.prefault_return``
+    (and ``prefault_se``: the factory's figure on a healthy robot) when given, else the same batch — recovery is
+    then undefined (no fault measured) and a run reports its return against θ0's."""
+    returns = np.asarray(segment_returns, np.float64)
+    se = float(returns.std(ddof=1) / np.sqrt(returns.size)) if returns.size > 1 else float("nan")
+    post = {"postfault_return": float(returns.mean()), "postfault_se": se}
+    if "prefault_return" in reference:
+        pre = {"prefault_return": float(reference["prefault_return"]),
+               "prefault_se": float(reference.get("prefault_se", 0.0))}
+    else:
+        pre = {"prefault_return": post["postfault_return"], "prefault_se": se}
+    return {**pre, **post}

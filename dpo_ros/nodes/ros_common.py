@@ -13,7 +13,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 
 # Sensors and commands: reliable, in order; a lost step would stall lockstep. The depth is what a reliable
@@ -31,6 +31,14 @@ DIAGNOSTICS_PERIOD_S = 1.0
 # audit counted its commands as unexplained.
 LATCHED_QOS = QoSProfile(depth=4096, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+QOS_BY_NAME = {"stream": STREAM_QOS, "history": HISTORY_QOS, "latched": LATCHED_QOS, "sensor_data": qos_profile_sensor_data}
+
+
+def qos_named(name: str) -> QoSProfile:
+    """The profile a robot interface names for a stream (``timing.qos``; sensor_data: best effort, as most drivers)."""
+    return QOS_BY_NAME[name]
 
 
 def stamp(sec: int, nanosec: int) -> Time:

@@ -10,7 +10,7 @@ Topics (all stamped with the sim time of the control step they describe):
 | ``goal_compass`` | geometry_msgs/Vector3Stamped | x, y = cos, sin of the measured goal bearing (fault included), z = 0 |
 | ``reward`` | geometry_msgs/Vector3Stamped | x = reward of the step that ended at the stamp, y = episode, z = steps done in the episode (0 at its start) |
 | ``cmd_vel`` | geometry_msgs/TwistStamped | twist.linear.x = forward, twist.angular.z = turn (actuator controls in [−1, 1]); header.stamp = the control step answered, header.frame_id = ``base_link``; the other four twist components are 0 |
-| ``transitions`` | std_msgs/Float64MultiArray | [step, policy version, 9 observations, 2 actions] of every policy action |
+| ``transitions`` | std_msgs/Float64MultiArray | [step, policy version, N observations, D actions] of every policy action (N, D: the robot interface's) |
 | ``policy_updates`` | std_msgs/Float64MultiArray (latched) | [version, θ row-major] of every accepted θ |
 | ``sim_bridge/holding`` | std_msgs/Header | while the lockstep simulator holds for the learner, every 0.1 s: stamp = the step it holds at |
 
@@ -26,26 +26,10 @@ from __future__ import annotations
 
 import numpy as np
 
-OBS_DIM, ACT_DIM = 9, 2
-TRANSITION_LENGTH = 2 + OBS_DIM + ACT_DIM
+# Re-exported: the simulator and the tests take the step arithmetic from here.
+from ..interface.stamps import MalformedMessage, step_to_time, time_to_step  # noqa: F401
+
 BASE_FRAME = "base_link"
-
-
-class MalformedMessage(ValueError):
-    pass
-
-
-def step_to_time(step: int, dt_ns: int) -> tuple[int, int]:
-    total = int(step) * int(dt_ns)
-    return total // 1_000_000_000, total % 1_000_000_000
-
-
-def time_to_step(sec: int, nanosec: int, dt_ns: int) -> int:
-    total = int(sec) * 1_000_000_000 + int(nanosec)
-    step, rest = divmod(total, int(dt_ns))
-    if rest:
-        raise MalformedMessage(f"stamp {sec}.{nanosec:09d} is not on the control-step grid of {dt_ns} ns")
-    return step
 
 
 def fill_command(msg, step: int, action: np.ndarray, dt_ns: int):
@@ -95,14 +79,16 @@ def _finite(values: np.ndarray, what: str) -> np.ndarray:
     return values
 
 
-def decode_transition(data) -> tuple[int, int, np.ndarray, np.ndarray]:
-    """(step, version, observation, action) of a transition; anything else raises MalformedMessage."""
+def decode_transition(data, observation_dim: int, action_dim: int) -> tuple[int, int, np.ndarray, np.ndarray]:
+    """(step, version, observation, action) of a transition of a robot with these dimensions; anything else
+    raises MalformedMessage."""
     values = np.asarray(list(data), dtype=np.float64)
-    if values.shape != (TRANSITION_LENGTH,):
-        raise MalformedMessage(f"transition must have {TRANSITION_LENGTH} values, got {len(values)}")
+    length = 2 + observation_dim + action_dim
+    if values.shape != (length,):
+        raise MalformedMessage(f"transition must have {length} values, got {len(values)}")
     _finite(values, "transition")
-    return (_count(values[0], "transition step"), _count(values[1], "transition version"), values[2:2 + OBS_DIM],
-            values[2 + OBS_DIM:])
+    return (_count(values[0], "transition step"), _count(values[1], "transition version"),
+            values[2:2 + observation_dim], values[2 + observation_dim:])
 
 
 def decode_reward(msg, dt_ns: int) -> tuple[int, float, int, int]:

@@ -54,15 +54,18 @@ class Refusals:
         """/diagnostics key-values, one per topic, source and kind."""
         return {f"refused on {topic} from {source} ({kind})": n for (topic, source, kind), n in sorted(self.counts.items())}
 
-    def guarded(self, topic: str, publisher: str, decode: Callable, use: Callable, role: str,
+    def guarded(self, topic: str, publisher: str | tuple[str, ...], decode: Callable, use: Callable, role: str,
                 noun: Optional[str] = None) -> Callable[[object, Optional[str]], None]:
         """``callback(msg, publisher_node)`` for ``IdentifiedSubscription``: ``use(decode(msg))`` for a message of
-        ``publisher`` that decodes; a refusal for anything else (``role`` says what ``publisher`` is, in the log)."""
+        ``publisher`` (a node, or a tuple of the allowed ones) that decodes; a refusal for anything else (``role``
+        says what ``publisher`` is, in the log)."""
         noun = noun or f"a {topic} message"
+        allowed = (publisher,) if isinstance(publisher, str) else tuple(publisher)
+        named = " or ".join(allowed)
 
         def on_message(msg, source: Optional[str]) -> None:
-            if source != publisher:
-                self.refuse(topic, source, FOREIGN, noun, f"only {publisher} {role}")
+            if source not in allowed:
+                self.refuse(topic, source, FOREIGN, noun, f"only {named} {role}")
                 return
             if isinstance(msg, Undecodable):
                 self.refuse(topic, source, MALFORMED, noun, msg.reason)
