@@ -70,10 +70,11 @@ def write_references(store: RunStore, config: dict, robot: RobotInterface) -> No
 
 def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float,
                   wait_timeout: float = 60.0, record: bool = True, resume: dict | None = None,
-                  robot: RobotInterface | None = None) -> dict[str, list[str]]:
+                  robot: RobotInterface | None = None, shadow: bool = False) -> dict[str, list[str]]:
     """The node processes' command lines; ``resume`` (``RunStore.resume_point``) continues a stored run: the
     controller with its θ and version (and every version the run executed, so rollbacks to them pass), the
-    simulator past its episodes and steps. ``robot``: the interface (default: the one the config names)."""
+    simulator past its episodes and steps. ``robot``: the interface (default: the one the config names); ``shadow``:
+    the learner proposes its updates on /learner/proposals and pushes none."""
     robot = robot or load_interface(config_interface_path(config))
     py = [sys.executable, "-m"]
     batch, lockstep = config["batch"], mode == "lockstep"
@@ -102,7 +103,8 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
                             "-p", f"wait_for_subscribers:={IDENTIFIED_READERS + record}", *world,
                             "-p", f"first_episode:={resume['episode']}", "-p", f"first_step:={resume['step']}"],
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true", *interface,
-                         "-p", f"run_dir:={run_dir}", "-p", f"sim_holds:={str(lockstep).lower()}"],
+                         "-p", f"run_dir:={run_dir}", "-p", f"sim_holds:={str(lockstep).lower()}",
+                         "-p", f"shadow:={str(shadow).lower()}"],
     }
     if not record:
         del commands["recorder"]
@@ -211,7 +213,7 @@ def run(args) -> int:
     logs.mkdir(exist_ok=True)
     env = ros_environment(args.domain_id)
     commands = node_commands(config, out, args.mode, args.realtime_factor, args.wait_timeout, not args.no_recorder,
-                             resume, robot)
+                             resume, robot, args.shadow)
     with session(args.domain_id, "bringup") as manager:
         clash = sorted(manager.node_names(DISCOVERY_S) & {f"/{name}" for name in commands})
         if clash:
@@ -264,6 +266,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m dpo_ros.bringup", description=__doc__.split("\n\n")[0])
     parser.add_argument("task", choices=["robot-adaptation"])
     parser.add_argument("--interface", help="the robot interface file (default: the one the task config names)")
+    parser.add_argument("--shadow", action="store_true",
+                        help="shadow mode: the learner publishes every update on /learner/proposals, pushes none")
     parser.add_argument("--iterations", type=int, help="DPO iterations (default: the task config's iterations)")
     parser.add_argument("--out", required=True, help="run directory (an unfinished one is resumed)")
     parser.add_argument("--seed", type=int, default=0)

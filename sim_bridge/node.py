@@ -19,7 +19,7 @@ from another node than ``controller_node`` is refused (``wire_guard``: counted
 per source, logged, on ``/diagnostics``) and changes nothing: the last valid
 command stays in force. Out-of-range controls are clipped to [−1, 1] and
 counted. The compass fault is the dynamic parameter ``compass_offset_deg``;
-every other parameter is read-only (``sim_parameters``). Holding in lockstep,
+every other parameter is read-only (``parameters``). Holding in lockstep,
 the simulator says so on ``~/holding`` for the controller's watchdog.
 
 No silent stall: in lockstep, waiting longer than ``wait_timeout`` seconds
@@ -50,7 +50,7 @@ from dpo_ros.nodes.latency import CommandLatency
 from dpo_ros.nodes.ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, STREAM_QOS,
                                       diagnostic_array, spin_main, stamp)
 from dpo_ros.nodes.publisher_identity import IdentifiedSubscription
-from dpo_ros.nodes.sim_parameters import FAULT, declare_sim_parameters, fault_problem
+from sim_bridge.parameters import FAULT, declare_sim_parameters, fault_problem
 from dpo_ros.nodes.wire import BASE_FRAME, decode_command, fill_command, step_to_time
 from dpo_ros.nodes.wire_guard import FOREIGN, MALFORMED, Refusals
 from sim_bridge.messages import reward_message, sensor_messages

@@ -13,10 +13,11 @@ from hypothesis import strategies as st
 
 from dpo_ros.config_files import config_dir, task_interface_path
 from dpo_ros.interface import InterfaceError, load_interface
-from dpo_ros.interface.alignment import AsOfJoin, ExactJoin
+from dpo_ros.interface.alignment import AsOfJoin, ExactJoin, make_join
 from dpo_ros.interface.commands import CommandCodec
 from dpo_ros.interface.fields import FieldError, message_class, number_reader
 from dpo_ros.interface.observations import ObservationDecoder, finite_or_reason
+from dpo_ros.interface.stamps import stamp_of
 from dpo_ros.nodes.ros_common import stamp
 from dpo_ros.nodes.wire import fill_command
 
@@ -168,7 +169,7 @@ def test_the_exact_join_stays_bounded_and_its_stamps_only_grow(stamps):
 
 
 def test_the_as_of_join_takes_the_newest_fresh_message_and_refuses_a_stale_one():
-    join = AsOfJoin(("imu", "odom"), "imu", {"odom": 50_000_000})
+    join = AsOfJoin(("imu", "odom"), "imu", {"odom": 50_000_000}, period_ns=1_000_000)
     assert join.add("imu", 100_000_000, (1.0,)) is None and join.problem == "no odom message yet"
     join.add("odom", 90_000_000, (5.0,))
     join.add("odom", 80_000_000, (4.0,))  # older than the newest: not taken
@@ -177,6 +178,13 @@ def test_the_as_of_join_takes_the_newest_fresh_message_and_refuses_a_stale_one()
     assert join.add("imu", 141_000_000, (3.0,)) is None and "odom is 0.051 s old" in join.problem
     join.add("odom", 150_000_000, (6.0,))  # newer than the trigger: the latest there is
     assert join.add("imu", 142_000_000, (4.0,))[1]["odom"] == (6.0,)
+
+
+def test_the_as_of_join_starts_one_step_per_control_period():
+    join = AsOfJoin(("imu", "odom"), "imu", {"odom": 10**9}, period_ns=50_000_000)
+    join.add("odom", 0, (1.0,))
+    starts = [t for t in range(0, 200_000_000, 10_000_000) if join.add("imu", t, (0.0,))]  # a 100 Hz IMU
+    assert starts == [0, 50_000_000, 100_000_000, 150_000_000]
 
 
 # -- the point robot: the file reproduces what the simulator computes ------------------------------------------
@@ -231,3 +239,37 @@ def test_a_forward_command_controller_gets_scaled_data_in_declared_order(tmp_pat
     with pytest.raises(InterfaceError) as err:
         load_interface(write(tmp_path, data))
     assert err.value.key == "actions.fields"
+
+
+# -- the worked differential-drive interface (docs/robots.md) ---------------------------------------------------
+def test_the_diff_drive_example_validates_and_decodes_a_message_of_each_declared_type():
+    robot = load_interface(config_dir() / "interfaces" / "diff_drive_example.yaml")
+    assert robot.theta_shape == (2, 6) and robot.factory_theta is None and robot.episodes.reset is None
+    assert robot.timing.alignment == "as_of" and robot.timing.staleness_ns == {"odom": 100_000_000}
+    Odometry, Imu = message_class("nav_msgs/Odometry"), message_class("sensor_msgs/Imu")
+    assert {robot.topic_type(t) for t in robot.observation_topics} == {"nav_msgs/Odometry", "sensor_msgs/Imu"}
+    odom, imu = Odometry(), Imu()
+    odom.header.stamp, imu.header.stamp = stamp(3, 0), stamp(3, 40_000_000)
+    odom.twist.twist.linear.x, odom.twist.twist.angular.z = 0.25, -0.5
+    odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(0.3), math.cos(0.3)  # yaw 0.6
+    imu.angular_velocity.z, imu.linear_acceleration.x = -0.45, 9.8
+    decoder, join = ObservationDecoder(robot), make_join(robot)
+    assert join.add("odom", stamp_of(odom), decoder.values("odom", odom)) is None
+    t_ns, parts = join.add("imu/data", stamp_of(imu), decoder.values("imu/data", imu))
+    assert t_ns == 3_040_000_000
+    np.testing.assert_allclose(decoder.vector(parts), [0.25, -0.5, math.cos(0.6), math.sin(0.6), -0.45, 1.0],
+                               rtol=0, atol=1e-12)
+    command = CommandCodec(robot.actions).encode(int(t_ns // robot.timing.control_period_ns), np.array([0.6, -1.0]),
+                                                 robot.timing.control_period_ns)
+    assert type(command).__name__ == "TwistStamped" and command.header.frame_id == "base_link"
+    assert (command.twist.linear.x, command.twist.angular.z) == (0.3, -1.5)  # m/s, rad/s
+    assert (command.header.stamp.sec, command.header.stamp.nanosec) == (3, 0)  # the step's time on the grid
+    assert robot.reward.function == "negative_quadratic" and robot.reward.targets[0] == 0.3
+    assert robot.reward.weights == (1.0, 0.0, 0.0, 0.0, 0.1, 0.0)
+
+
+def test_a_feature_without_scale_or_offset_keeps_its_bits_even_minus_zero():
+    decoder = ObservationDecoder(load_interface(POINT_ROBOT))
+    msg = message_class("geometry_msgs/Vector3Stamped")()
+    msg.vector.x, msg.vector.y = -0.0, 5e-324
+    assert np.array(decoder.values("velocity", msg)).tobytes() == np.array([-0.0, 5e-324]).tobytes()

@@ -1,5 +1,6 @@
 """The pure modules under the nodes (no ROS process): decoders, the wire guard, the learner's buffers, push and
 progress, the simulator's command hold and parameters, the controller's record of executed θ."""
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -12,7 +13,7 @@ from dpo_ros.adaptation.guard import Guard, GuardConfig
 from dpo_ros.nodes.command_hold import CommandHold
 from dpo_ros.nodes.learner_progress import LearnerProgress
 from dpo_ros.nodes.run_store import RunStore
-from dpo_ros.nodes.sim_parameters import START_UP, fault_problem, start_up_problems
+from sim_bridge.parameters import START_UP, fault_problem, start_up_problems
 from dpo_ros.nodes.step_buffers import StepBuffers
 from dpo_ros.nodes.theta_push import ThetaPush
 from dpo_ros.nodes.theta_validation import ExecutedThetas, executed_versions, validate_theta
@@ -398,3 +399,31 @@ def test_the_timeout_is_a_bound_the_robot_may_reach_and_not_pass():
     assert hold.offer(0, np.array([0.2, 0.2]), now=10.0)  # the first command answers step 0
     assert np.array_equal(hold.current(10.5), [0.2, 0.2]) and hold.stopped is False
     assert np.array_equal(hold.current(10.5001), [0.0, 0.0])
+
+
+def test_references_without_a_simulator_come_from_the_first_batch():
+    from dpo_ros.nodes.learner_progress import first_batch_references
+
+    refs = first_batch_references(np.array([1.0, 2.0, 3.0, 6.0]), {})
+    assert refs["postfault_return"] == 3.0 and refs["postfault_se"] == pytest.approx(np.std([1, 2, 3, 6], ddof=1) / 2)
+    assert (refs["prefault_return"], refs["prefault_se"]) == (refs["postfault_return"], refs["postfault_se"])
+    given = first_batch_references(np.array([1.0, 2.0, 3.0, 6.0]), {"prefault_return": 4.5, "prefault_se": 0.1})
+    assert (given["prefault_return"], given["prefault_se"], given["postfault_return"]) == (4.5, 0.1, 3.0)
+    assert first_batch_references(np.array([2.0]), {})["postfault_return"] == 2.0
+
+
+def test_a_learner_without_references_takes_them_from_its_first_batch(tmp_path):
+    agent = Agent(np.zeros((2, 9)), guard=False)
+    progress = progress_of(tmp_path, agent, returns=(1.0, 3.0))
+    assert progress.references() is None  # no references.json: nothing until θ0's first batch is in
+    step = Step(np.zeros((2, 9)), "update", "", None)
+    progress.record(None, step, np.zeros((2, 9)), np.zeros((2, 9)), False, "unchanged", 0.1, 1.0)
+    assert progress.references()["postfault_return"] == 2.0
+    assert json.loads((tmp_path / "references.json").read_text()) == progress.references()
+    assert progress_of(tmp_path, Agent(np.zeros((2, 9)), guard=False)).references() == progress.references()
+    written = tmp_path / "given"
+    written.mkdir()
+    (written / "references.json").write_text(json.dumps({"prefault_return": 5.0, "postfault_return": 1.0}))
+    given = progress_of(written, Agent(np.zeros((2, 9)), guard=False))
+    given.record(None, step, np.zeros((2, 9)), np.zeros((2, 9)), False, "unchanged", 0.1, 1.0)
+    assert given.references() == {"prefault_return": 5.0, "postfault_return": 1.0}  # bringup's offline ones win

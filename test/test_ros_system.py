@@ -77,12 +77,14 @@ def check_bag(out, run_audit):
     from rosbags.rosbag2 import Reader
 
     from dpo_ros.bag_audit import audit_bag
-    from dpo_ros.nodes.recorder import TOPICS
+    from dpo_ros.config_files import task_interface_path
+    from dpo_ros.interface import load_interface
+    from dpo_ros.nodes.recorder import recorded_topics
 
     with Reader(out / "bag") as reader:
         assert "storage_identifier: mcap" in (out / "bag" / "metadata.yaml").read_text()
         counts = {c.topic: c.msgcount for c in reader.connections}
-        assert set(counts) == set(TOPICS)
+        assert set(counts) == set(recorded_topics(load_interface(task_interface_path())))
         imu_stamps = {m.header.stamp.nanosec + 10**9 * m.header.stamp.sec for m in bag_messages(reader, "/imu")}
         commands, executed_stamps = ({m.header.stamp.nanosec + 10**9 * m.header.stamp.sec
                                       for m in bag_messages(reader, topic)}

@@ -39,14 +39,16 @@ class ExactJoin:
 
 
 class AsOfJoin:
-    """Hardware: separate drivers never share stamps. A message of the ``trigger`` topic starts a control step;
-    the observation takes the newest message of every other topic, which must be at most ``staleness_ns[topic]``
-    older than the trigger. A step with a stale or missing topic is not complete (``problem`` says why); trigger
-    stamps at or before the last completed one are dropped (a step never goes back in time).
+    """Hardware: separate drivers never share stamps. The first message of the ``trigger`` topic in a control
+    period (stamp // ``period_ns``) starts that period's step; the observation takes the newest message of every
+    other topic, which must be at most ``staleness_ns[topic]`` older than the trigger. A step with a stale or
+    missing topic is not complete (``problem`` says why); triggers of a period at or before the last completed
+    one are dropped (one observation per control period, and a step never goes back in time).
     """
 
-    def __init__(self, topics: tuple[str, ...], trigger: str, staleness_ns: dict) -> None:
+    def __init__(self, topics: tuple[str, ...], trigger: str, staleness_ns: dict, period_ns: int) -> None:
         self.topics, self.trigger, self.staleness_ns = tuple(topics), trigger, dict(staleness_ns)
+        self.period_ns = int(period_ns)
         self.latest: dict[str, tuple[int, object]] = {}
         self.last_completed: Optional[int] = None
         self.problem = ""
@@ -58,7 +60,7 @@ class AsOfJoin:
             if topic not in self.latest or stamp_ns >= self.latest[topic][0]:
                 self.latest[topic] = (stamp_ns, values)
             return None
-        if self.last_completed is not None and stamp_ns <= self.last_completed:
+        if self.last_completed is not None and stamp_ns // self.period_ns <= self.last_completed // self.period_ns:
             return None
         parts = {self.trigger: values}
         for other in self.topics:
@@ -82,4 +84,4 @@ def make_join(interface):
     timing = interface.timing
     if timing.alignment == "exact":
         return ExactJoin(interface.observation_topics)
-    return AsOfJoin(interface.observation_topics, timing.trigger, timing.staleness_ns)
+    return AsOfJoin(interface.observation_topics, timing.trigger, timing.staleness_ns, timing.control_period_ns)

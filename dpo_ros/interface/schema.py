@@ -78,11 +78,6 @@ class Reward:
     weights: tuple[float, ...] = ()
     targets: tuple[float, ...] = ()
 
-    def of_observations(self, observations: np.ndarray) -> np.ndarray:
-        """The declared function's reward for each row of ``observations`` (n, N)."""
-        deviation = np.asarray(observations, np.float64) - np.asarray(self.targets)
-        return -(deviation ** 2) @ np.asarray(self.weights)
-
 
 @dataclass(frozen=True)
 class Timing:

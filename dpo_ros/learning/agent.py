@@ -12,7 +12,7 @@ import numpy as np
 
 from ..adaptation import AdaptationLoop, Excitation, ExcitationConfig, Guard, GuardConfig, Step
 from ..core import DPO, DPOConfig, StateGrid, TaskModel, TransitionModelConfig
-from ..tasks.rollout import Rollout
+from .rollout import Rollout
 
 # Presets the ROS learner may run: deterministic ones only (config/tasks/*.yaml algorithms).
 DPO_VARIANTS = ("dpo", "dpo-thesis", "dpo-interval", "dpo-linear", "dpo-nav", "dpo-nearest")

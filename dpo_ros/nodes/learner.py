@@ -16,6 +16,10 @@ computed waits for reactivation. ``/diagnostics`` at 1 Hz (``health``).
 It takes ``transitions`` and ``policy_updates`` from ``controller_node`` only
 and ``reward`` from ``sim_node`` only, decoded or refused (``wire_guard``).
 
+In shadow mode (``--shadow`` or the parameter ``shadow``) every update is computed and published on
+``/learner/proposals`` with the guard's verdict (``shadow``), and nothing is pushed: the robot runs the θ it
+started with, and the learner goes on from it.
+
 Everything is persisted as it happens (``learner_progress``); a restarted
 learner resumes from its run directory, sent what it missed by the
 transient-local history of the topics.
@@ -34,13 +38,13 @@ from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from ..learning.agent import DPOAgent
 from ..learning.recovery import recovery_text
 from ..learning.robot_task import interface_setup
-from ..tasks.rollout import Rollout
+from ..learning.rollout import Rollout
 from .episode_assembly import rollout_arrays
 from .finish import finish_run
 from .health import learner_health
@@ -48,6 +52,7 @@ from .learner_parameters import declare_learner_parameters, robot_interface, run
 from .learner_progress import LearnerProgress
 from .publisher_identity import IdentifiedSubscription
 from .ros_common import DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, diagnostic_array, spin_main
+from .shadow import REASON as SHADOW_REASON, proposal_text
 from .step_buffers import StepBuffers
 from .theta_push import ThetaPush
 from .wire import decode_policy_update, decode_reward, decode_transition
@@ -67,6 +72,7 @@ class Learner(LifecycleNode):
         declare_learner_parameters(self, options.run_dir or "")
         value = lambda name: self.get_parameter(name).value  # noqa: E731
         store, self.config = run_config(self)
+        self.shadow = bool(options.shadow or value("shadow"))
         b = self.config["batch"]
         self.episodic, self.held = b["mode"] == "episodic", b["mode"] == "episodic" or value("sim_holds")
         self.segments_per_batch = int(b["episodes"]) if self.episodic else 1
@@ -91,6 +97,7 @@ class Learner(LifecycleNode):
         self.exit_code, self.finished, self.stale, self.released, self.computed = 0, False, 0, -1, None
         self.rejected, self.update_seconds, self.settle_seconds = None, None, value("settle_seconds")
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.pub_proposals = self.create_publisher(String, "~/proposals", LATCHED_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=Clock(clock_type=ClockType.STEADY_TIME))
         p = self.progress
         self.get_logger().info(f"run {store.root}: iteration {p.iteration}/{self.config['iterations']}, policy "
@@ -260,6 +267,13 @@ class Learner(LifecycleNode):
     def _finish_update(self) -> None:
         self.update_seconds, self.pending = self.pending.result(), None
         self.proposed = self.agent.theta.copy()
+        if self.shadow:
+            p, step = self.progress, self.agent.last_step
+            self.pub_proposals.publish(String(data=proposal_text(
+                p.iteration, p.version, step.decision, step.reason, float(np.mean(self.setup.returns(self.rollout))),
+                self.theta_before, self.proposed)))
+            self._record(accepted=False, reason=SHADOW_REASON)
+            return
         if np.array_equal(self.proposed, self.theta_before):
             self._record(accepted=False, reason="unchanged: the update kept θ, nothing to push")
             return
@@ -276,8 +290,9 @@ class Learner(LifecycleNode):
         p, step = self.progress, self.agent.last_step
         changed = not np.array_equal(self.proposed, self.theta_before)
         p.record(self.rollout, step, self.theta_before, self.proposed, accepted, reason, self.update_seconds,
-                 self.collected)
-        self.rejected = f"{step.decision} refused: {reason}" if changed and not accepted else None
+                 self.collected, refuser="shadow mode" if self.shadow else "the controller")
+        refused_here = changed and not accepted and not self.shadow
+        self.rejected = f"{step.decision} refused: {reason}" if refused_here else None
         if self.rejected:
             self.get_logger().error(f"controller rejected θ of iteration {p.iteration - 1} ({step.decision}): "
                                     f"{reason}; θ in force stays, and the guard knows")
@@ -310,6 +325,7 @@ def main(args=None) -> int:
     def make(argv):
         parser = argparse.ArgumentParser(prog="learner", description=__doc__.split("\n\n")[0])
         parser.add_argument("--run-dir", help="run directory (same as the run_dir parameter)")
+        parser.add_argument("--shadow", action="store_true", help="shadow mode (same as the shadow parameter)")
         return Learner(parser.parse_args(argv[1:]))
 
     return spin_main(make, args)

@@ -36,6 +36,7 @@ def declare_learner_parameters(node, run_dir: str) -> None:
     declare("sim_node", "sim_bridge", "the only node whose rewards the learner takes, and whose reset it calls")
     declare("controller_node", "controller", "the only node whose transitions and policy updates the learner "
                                              "takes, and whose θ it sets")
+    declare("shadow", False, "shadow mode: compute every update, publish it on /learner/proposals, push nothing")
     declare("settle_seconds", 1.0, "wall seconds to take in topic history before acting (after a restart)")
 
 

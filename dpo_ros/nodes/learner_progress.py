@@ -13,7 +13,7 @@ import numpy as np
 
 from ..adaptation import Step, step_records
 from ..learning.recovery import recovery_text
-from ..tasks.rollout import Rollout
+from ..learning.rollout import Rollout
 from .run_store import RunStore, read_json, write_json
 
 
@@ -73,7 +73,7 @@ class LearnerProgress:
             "excitation": None if self.agent.loop.excitation is None else self.agent.loop.excitation.state_dict()})
 
     def record(self, rollout: Rollout, step: Step, theta_before: np.ndarray, proposed: np.ndarray, accepted: bool,
-               reason: str, update_seconds: float, sample_seconds: float) -> float:
+               reason: str, update_seconds: float, sample_seconds: float, refuser: str = "the controller") -> float:
         """Close the iteration; a θ the controller did not take is undone in the learner and its guard too (the
         robot runs on with ``theta_before``: a refused rollback leaves the anchor undeployed). Its mean return."""
         refused = not accepted and not np.array_equal(proposed, theta_before)
@@ -85,7 +85,7 @@ class LearnerProgress:
         mean_return = float(np.mean(self.setup.returns(rollout)))
         self.store.save_theta_record(self.iteration, {
             "iteration": self.iteration, "theta": proposed.tolist(), "accepted": accepted, "reason": reason,
-            "refused": f"the controller refused this {step.decision}: {reason}" if refused else None,
+            "refused": f"{refuser} refused this {step.decision}: {reason}" if refused else None,
             "version": self.version, "return": mean_return, "update_seconds": update_seconds,
             "decision": step.decision, "guard_reason": step.reason,
             "report": None if step.report is None else step.report.as_dict()})

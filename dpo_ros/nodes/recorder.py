@@ -9,7 +9,9 @@ launcher's death — after taking what is still queued for it (until nothing
 has arrived for ``DRAIN_QUIET_S``, at most ``DRAIN_MAX_S``, well inside the
 10 s bringup grants a node to stop): on a loaded machine the recorder runs
 behind the graph, and the run's last steps would be missing otherwise. An existing bag is never overwritten: a resumed run
-records into ``bag_1``, ``bag_2``, … beside it.
+records into ``bag_1``, ``bag_2``, … beside it. The topics are the graph's own and the robot interface's
+(parameter ``interface``, default: the robot-adaptation task config's): its observation topics, its command
+topic, the simulator's record of executed commands and the reward topic, each with its declared type and QoS.
 """
 from __future__ import annotations
 
@@ -17,30 +19,46 @@ import time
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, MagneticField
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
-from .ros_common import DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS, spin_main
+from ..config_files import task_interface_path
+from ..interface import RobotInterface, load_interface
+from ..interface.fields import message_class
+from .ros_common import DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS, qos_named, spin_main
 
 DRAIN_QUIET_S = 0.5
 DRAIN_MAX_S = 5.0
 
 # topic -> (type, QoS of its publisher): transient-local topics are subscribed so, to get their history too
-TOPICS = {
-    "/imu": (Imu, STREAM_QOS), "/magnetic_field": (MagneticField, STREAM_QOS),
-    "/velocity": (Vector3Stamped, STREAM_QOS), "/goal_compass": (Vector3Stamped, STREAM_QOS),
-    "/cmd_vel": (TwistStamped, STREAM_QOS), "/sim_bridge/executed_cmd_vel": (TwistStamped, HISTORY_QOS),
+GRAPH_TOPICS = {
     "/transitions": (Float64MultiArray, HISTORY_QOS), "/policy_updates": (Float64MultiArray, LATCHED_QOS),
-    "/reward": (Vector3Stamped, HISTORY_QOS), "/diagnostics": (DiagnosticArray, DIAGNOSTICS_QOS),
+    "/learner/proposals": (String, LATCHED_QOS), "/diagnostics": (DiagnosticArray, DIAGNOSTICS_QOS),
     "/clock": (Clock, STREAM_QOS),
 }
+
+
+def absolute(topic: str) -> str:
+    return "/" + topic.lstrip("/")
+
+
+def recorded_topics(robot: RobotInterface) -> dict:
+    """Every topic of a run of ``robot``: its interface's streams and the graph's own, with type and QoS."""
+    qos = robot.timing.qos
+    topics = {absolute(t): (message_class(robot.topic_type(t)), qos_named(qos["observations"]))
+              for t in robot.observation_topics}
+    command = message_class(robot.actions.type)
+    topics[absolute(robot.actions.topic)] = (command, qos_named(qos["actions"]))
+    if robot.actions.executed:
+        topics[absolute(robot.actions.executed)] = (command, HISTORY_QOS)
+    if robot.reward.topic:
+        topics[absolute(robot.reward.topic)] = (message_class(robot.reward.type), qos_named(qos["reward"]))
+    return {**topics, **GRAPH_TOPICS}
 
 
 def ros_type_name(msg_type) -> str:
@@ -61,20 +79,23 @@ class Recorder(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
         self.declare_parameter("bag", "bag", ParameterDescriptor(description="bag directory (must not exist)"))
+        self.declare_parameter("interface", str(task_interface_path()), ParameterDescriptor(
+            read_only=True, description="the robot interface file whose topics are recorded"))
+        topics = recorded_topics(load_interface(self.get_parameter("interface").value))
         self.path = free_bag_path(Path(self.get_parameter("bag").value))
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         typestore = get_typestore(Stores.ROS2_JAZZY)
-        self.counts = dict.fromkeys(TOPICS, 0)
-        for topic, (msg_type, qos) in TOPICS.items():
+        self.counts = dict.fromkeys(topics, 0)
+        for topic, (msg_type, qos) in topics.items():
             connection = self.writer.add_connection(topic, ros_type_name(msg_type), typestore=typestore)
             # KEEP_ALL: a recorder that falls behind (a loaded machine) must queue messages, not evict them
             keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=qos.reliability,
                                   durability=qos.durability)
             self.create_subscription(msg_type, topic, self._writer_for(topic, connection), keep_all, raw=True)
         self.finished, self.last_message = False, time.monotonic()
-        self.get_logger().info(f"recording {len(TOPICS)} topics to {self.path}")
+        self.get_logger().info(f"recording {len(topics)} topics to {self.path}")
 
     def _writer_for(self, topic: str, connection):
         def write(data: bytes) -> None:
