@@ -223,7 +223,7 @@ def run(args) -> int:
         print(f"{config['task']} ({robot.robot}, {robot.path.name}) over ROS 2 ({args.mode}, {config['batch']['mode']}), seed {config['seed']}, "
               f"{config['iterations']} iterations, domain {args.domain_id} -> {out}\n"
               f"operate it with: python -m dpo_ros.ctl --domain-id {args.domain_id} status | pause | resume | hold | "
-              "release | fault DEG | param get|set NODE NAME [VALUE]", flush=True)
+              "release | fault VALUE | param get|set NODE NAME [VALUE]", flush=True)
         processes = {}
         started = time.monotonic()
         try:

@@ -1,7 +1,8 @@
 """``python -m dpo_ros.ctl``: operate a running dpo_ros graph without the ros2 CLI (not on PyPI).
 
     status                  the latest /diagnostics of every node (level, message, values)
-    fault DEG               the simulator's compass fault, compass_offset_deg, in degrees
+    fault VALUE             the simulator's fault parameter, as the robot interface declares it (``--interface``,
+                            default the robot-adaptation task's: the point robot's compass_offset_deg, degrees)
     hold | release          the controller's lifecycle: inactive (commands zero) | active (the policy)
     pause | resume          the learner's lifecycle: inactive (no batch counted, nothing pushed) | active
     param get NODE NAME     a parameter of any node
@@ -22,6 +23,8 @@ from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 
+from .config_files import task_interface_path
+from .interface import load_interface
 from .lifecycle_manager import TransitionFailed, change_state, get_state
 from .nodes.ros_common import DIAGNOSTICS_QOS
 from .ros_client import NodeMissing, session
@@ -91,14 +94,23 @@ def lifecycle(probe, args) -> int:
     return 0
 
 
+def set_fault(probe, args) -> int:
+    robot = load_interface(args.interface or task_interface_path())
+    if robot.fault is None:
+        print(f"error: {robot.path} declares no fault parameter (key fault:)", file=sys.stderr)
+        return 2
+    return set_param(probe, f"/{robot.fault.node}", robot.fault.parameter, args.value)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m dpo_ros.ctl", description=__doc__.split("\n\n")[0])
     parser.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
     commands = parser.add_subparsers(dest="command", required=True)
     commands.add_parser("status").set_defaults(run=status)
+    parser.add_argument("--interface", help="the robot interface file (default: the robot-adaptation task's)")
     fault = commands.add_parser("fault")
-    fault.add_argument("degrees", type=float)
-    fault.set_defaults(run=lambda probe, a: set_param(probe, "/sim_bridge", "compass_offset_deg", a.degrees))
+    fault.add_argument("value", type=float)
+    fault.set_defaults(run=set_fault)
     for name in LIFECYCLE:
         commands.add_parser(name).set_defaults(run=lifecycle)
     p = commands.add_parser("param")

@@ -273,3 +273,24 @@ def test_a_feature_without_scale_or_offset_keeps_its_bits_even_minus_zero():
     msg = message_class("geometry_msgs/Vector3Stamped")()
     msg.vector.x, msg.vector.y = -0.0, 5e-324
     assert np.array(decoder.values("velocity", msg)).tobytes() == np.array([-0.0, 5e-324]).tobytes()
+
+
+def test_the_reward_reader_takes_the_declared_fields_and_refuses_what_the_learner_cannot_use(tmp_path):
+    from dpo_ros.interface.reward import RewardReader
+    from dpo_ros.nodes.wire import decode_reward
+
+    read = RewardReader(load_interface(POINT_ROBOT))
+    msg = message_class("geometry_msgs/Vector3Stamped")()
+    msg.header.stamp = stamp(1, 20_000_000)
+    msg.vector.x, msg.vector.y, msg.vector.z = -0.25, 3.0, 7.0
+    assert read(msg) == (-0.25, 3.0, 7.0)
+    assert decode_reward(msg, 20_000_000, read) == decode_reward(msg, 20_000_000) == (51, -0.25, 3, 7)
+    with pytest.raises(InterfaceError) as err:
+        RewardReader(load_interface(config_dir() / "interfaces" / "diff_drive_example.yaml"))
+    assert err.value.key == "reward" and "declared reward function" in str(err.value)
+    data = point_robot_data()
+    data["policy"] = {}
+    del data["reward"]["step_field"]
+    with pytest.raises(InterfaceError) as err:
+        RewardReader(load_interface(write(tmp_path, data)))
+    assert err.value.key == "reward.step_field"

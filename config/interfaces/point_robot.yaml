@@ -44,5 +44,6 @@ publishers:
   velocity: [sim_bridge]
   reward: [sim_bridge]
   sim_bridge/holding: [sim_bridge]
+fault: {node: sim_bridge, parameter: compass_offset_deg, unit: deg}  # ctl fault VALUE
 policy:
   factory: ../robot_factory_policy.yaml

@@ -96,6 +96,14 @@ class Episodes:
 
 
 @dataclass(frozen=True)
+class Fault:
+    """A simulator's run-time fault parameter (``ctl fault VALUE`` sets it)."""
+    node: str
+    parameter: str
+    unit: str = ""
+
+
+@dataclass(frozen=True)
 class RobotInterface:
     path: Path
     robot: str
@@ -106,6 +114,7 @@ class RobotInterface:
     episodes: Episodes
     publishers: dict  # topic -> tuple of node names allowed to publish on it
     factory_theta: Optional[np.ndarray] = None
+    fault: Optional[Fault] = None
 
     @property
     def observation_dim(self) -> int:
@@ -334,6 +343,14 @@ def _publishers(s: _Section, needed: list[str]) -> dict:
     return allowed
 
 
+def _fault(s: _Section) -> Optional[Fault]:
+    if not s.data:
+        return None
+    fault = Fault(node=s.get("node", "name"), parameter=s.get("parameter", "name"), unit=s.get("unit", "name", ""))
+    s.done()
+    return fault
+
+
 def _factory_theta(path: Path, s: _Section) -> Optional[np.ndarray]:
     factory = s.get("factory", "name", None)
     s.done()
@@ -376,7 +393,7 @@ def load_interface(path) -> RobotInterface:
     publishers = _publishers(top.section("publishers"), list(dict.fromkeys(needed)))
     interface = RobotInterface(path=path, robot=top.get("robot", "name"), observations=features, actions=actions,
                                reward=reward, timing=timing, episodes=episodes, publishers=publishers,
-                               factory_theta=None)
+                               factory_theta=None, fault=_fault(top.section("fault", {})))
     factory = _factory_theta(path, top.section("policy", {}))
     top.done()
     if factory is not None:

@@ -14,7 +14,8 @@ no batch is counted and nothing is pushed — the robot goes on under the θ in
 force and the learner keeps releasing the simulator; an update already
 computed waits for reactivation. ``/diagnostics`` at 1 Hz (``health``).
 It takes ``transitions`` and ``policy_updates`` from ``controller_node`` only
-and ``reward`` from ``sim_node`` only, decoded or refused (``wire_guard``).
+and the robot interface's reward topic from its publishers (or ``sim_node``, when set) only, decoded or refused
+(``wire_guard``); the simulator's reset and proceed services are the interface's ``episodes``.
 
 In shadow mode (``--shadow`` or the parameter ``shadow``) every update is computed and published on
 ``/learner/proposals`` with the guard's verdict (``shadow``), and nothing is pushed: the robot runs the θ it
@@ -34,13 +35,13 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
+from ..interface.reward import RewardReader
 from ..learning.agent import DPOAgent
 from ..learning.recovery import recovery_text
 from ..learning.robot_task import interface_setup
@@ -51,7 +52,8 @@ from .health import learner_health
 from .learner_parameters import declare_learner_parameters, robot_interface, run_config
 from .learner_progress import LearnerProgress
 from .publisher_identity import IdentifiedSubscription
-from .ros_common import DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, diagnostic_array, spin_main
+from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, diagnostic_array, qos_named,
+                         spin_main)
 from .shadow import REASON as SHADOW_REASON, proposal_text
 from .step_buffers import StepBuffers
 from .theta_push import ThetaPush
@@ -82,11 +84,19 @@ class Learner(LifecycleNode):
         self._load(store)
         dt = self.get_parameter_or("dt").value
         self.dt_ns = self.robot.timing.control_period_ns if dt is None else int(round(dt * 1e9))
-        self.controller, self.sim = f"/{value('controller_node')}", f"/{value('sim_node')}"
+        self.controller, sim = f"/{value('controller_node')}", value("sim_node")
+        self.reward = RewardReader(self.robot)
+        self.rewarders = (f"/{sim}",) if sim else tuple(f"/{n}" for n in self.robot.publishers[self.reward.topic])
+        episodes = self.robot.episodes
         self.refusals = Refusals(self.get_logger().error)
-        self.service_names = {name: f"/{value(node)}/{name}" for name, node in (
-            ("reset", "sim_node"), ("proceed", "sim_node"), ("set_parameters", "controller_node"),
-            ("get_parameters", "controller_node"))}
+        self.service_names = {name: f"{self.controller}/{name}" for name in ("get_parameters", "set_parameters")}
+        for name, service in (("reset", episodes.reset), ("proceed", episodes.proceed)):
+            if sim or service:
+                self.service_names[name] = f"/{sim}/{name}" if sim else f"/{service}"
+        release = "reset" if self.episodic else "proceed"
+        if self.held and release not in self.service_names:
+            raise ValueError(f"batches the simulator holds are released by its {release} service: the interface "
+                             f"{self.robot.path} declares no episodes.{release}")
         # Realtime, the updates yield the cores to the control loop (the robot moves meanwhile); in lockstep the
         # world waits for them, so they run at full priority (niced, they took 2.9× as long under a load of 6).
         niceness = 0 if value("sim_holds") else UPDATE_NICENESS
@@ -118,8 +128,8 @@ class Learner(LifecycleNode):
                 (Float64MultiArray, "transitions", HISTORY_QOS, self.controller,
                  lambda m: decode_transition(m.data, observations, actions),
                  lambda t: b.add_transition(*t)),
-                (Vector3Stamped, "reward", HISTORY_QOS, self.sim, lambda m: decode_reward(m, self.dt_ns),
-                 lambda r: b.add_reward(*r)),
+                (self.reward.cls, self.reward.topic, qos_named(self.robot.timing.qos["reward"]), self.rewarders,
+                 lambda m: decode_reward(m, self.dt_ns, self.reward), lambda r: b.add_reward(*r)),
                 (Float64MultiArray, "policy_updates", LATCHED_QOS, self.controller,
                  lambda m: decode_policy_update(m.data, size), lambda v: self.progress.add_version(*v)))]
         # Service calls are asynchronous and polled by the tick: the single-threaded executor never blocks.

@@ -33,7 +33,8 @@ def declare_learner_parameters(node, run_dir: str) -> None:
         type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
         description="section.key=value overrides of the task config"))
     declare("sim_holds", False, "the simulator holds after every episode or segment until released (lockstep)")
-    declare("sim_node", "sim_bridge", "the only node whose rewards the learner takes, and whose reset it calls")
+    declare("sim_node", "", "the only node whose rewards the learner takes, and whose reset it calls (default: the "
+                            "interface's reward publishers and episodes services)")
     declare("controller_node", "controller", "the only node whose transitions and policy updates the learner "
                                              "takes, and whose θ it sets")
     declare("shadow", False, "shadow mode: compute every update, publish it on /learner/proposals, push nothing")

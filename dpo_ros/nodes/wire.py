@@ -91,11 +91,18 @@ def decode_transition(data, observation_dim: int, action_dim: int) -> tuple[int,
             values[2:2 + observation_dim], values[2 + observation_dim:])
 
 
-def decode_reward(msg, dt_ns: int) -> tuple[int, float, int, int]:
-    """(step, reward, episode, step in the episode) of a reward Vector3Stamped; else MalformedMessage."""
+def _vector_xyz(msg) -> tuple[float, float, float]:
+    return msg.vector.x, msg.vector.y, msg.vector.z
+
+
+def decode_reward(msg, dt_ns: int, read=_vector_xyz) -> tuple[int, float, int, int]:
+    """(step, reward, episode, step in the episode) of a stamped reward message whose numbers ``read`` takes out
+    (default: the Vector3Stamped layout above; ``interface.reward.RewardReader`` for the interface's); anything
+    else raises MalformedMessage."""
     step = time_to_step(msg.header.stamp.sec, msg.header.stamp.nanosec, dt_ns)
-    reward = float(_finite(np.array([msg.vector.x]), "reward")[0])
-    return step, reward, _count(msg.vector.y, "reward episode"), _count(msg.vector.z, "reward step in episode")
+    value, episode, steps = read(msg)
+    reward = float(_finite(np.array([value]), "reward")[0])
+    return step, reward, _count(episode, "reward episode"), _count(steps, "reward step in episode")
 
 
 def encode_policy_update(version: int, theta: np.ndarray) -> list[float]:
