@@ -32,19 +32,18 @@ from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray, Header
 
-from ..config_files import task_interface_path
 from ..core import LinearPolicy
-from ..interface import load_interface
 from ..interface.alignment import make_join
 from ..interface.commands import CommandCodec
 from ..interface.fields import message_class
 from ..interface.observations import ObservationDecoder, finite_or_reason
 from ..interface.stamps import stamp_of
+from .controller_parameters import declare_controller_parameters
 from .publisher_identity import IdentifiedSubscription
 from .health import controller_health
 from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS,
@@ -58,34 +57,8 @@ from .wire_guard import FOREIGN, Refusals
 class Controller(LifecycleNode):
     def __init__(self) -> None:
         super().__init__("controller")
-        self.declare_parameter("interface", str(task_interface_path("robot-adaptation")), ParameterDescriptor(
-            read_only=True, description="the robot interface file (docs/robots.md)"))
-        self.interface = robot = load_interface(self.get_parameter("interface").value)
+        self.interface = robot = declare_controller_parameters(self)
         rows, cols = robot.theta_shape
-        self.declare_parameter("theta_rows", rows, ParameterDescriptor(read_only=True, description="actions"))
-        self.declare_parameter("theta_cols", cols, ParameterDescriptor(read_only=True, description="observations"))
-        if (self.get_parameter("theta_rows").value, self.get_parameter("theta_cols").value) != (rows, cols):
-            raise ValueError(f"theta_rows × theta_cols must be the interface's {rows} × {cols} ({robot.path})")
-        factory = robot.factory_theta if robot.factory_theta is not None else np.zeros((rows, cols))
-        self.declare_parameter("theta", factory.ravel().tolist(), ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-            description="policy gains, row-major theta_rows × theta_cols: a = clip(θ s) to the action bounds "
-                        "(default: the interface's factory policy)"))
-        self.declare_parameter("max_theta_step", 1.0, ParameterDescriptor(
-            description="largest allowed |θ'_ij − θ_ij| of one update"))
-        self.declare_parameter("stale_timeout", 0.5, ParameterDescriptor(
-            description="wall seconds without a complete observation before commanding zero"))
-        self.declare_parameter("dt", robot.timing.control_period_ns / 1e9, ParameterDescriptor(
-            read_only=True, description="control step (s); default: the interface's control_period"))
-        self.declare_parameter("sim_node", "", ParameterDescriptor(read_only=True, description=(
-            "the only node whose sensor data the controller acts on, for every topic (default: the interface's "
-            "publishers)")))
-        self.declare_parameter("first_version", 0, ParameterDescriptor(
-            read_only=True, description="policy version of the initial θ (a run that goes on after a restart)"))
-        self.declare_parameter("wait_for_command_readers", 0, ParameterDescriptor(read_only=True, description=(
-            "matched cmd_vel readers before the first answer: none of them (simulator, recorder) misses one")))
-        self.declare_parameter("executed_versions", "", ParameterDescriptor(read_only=True, description=(
-            "a run's policy_versions.json: the versions it executed before a restart, so rollbacks to them pass")))
         self.policy = LinearPolicy(cols, robot.action_low, robot.action_high)
         self.hold = np.zeros(rows)
         initial, reason = validate_theta(self.get_parameter("theta").value, np.zeros((rows, cols)), np.inf)
