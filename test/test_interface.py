@@ -294,3 +294,30 @@ def test_the_reward_reader_takes_the_declared_fields_and_refuses_what_the_learne
     with pytest.raises(InterfaceError) as err:
         RewardReader(load_interface(write(tmp_path, data)))
     assert err.value.key == "reward.step_field"
+
+
+def test_a_ros2_control_robot_fits_the_schema_joint_states_in_forward_command_out(tmp_path):
+    """The cart-pole's wire (joint_state_broadcaster, a forward_command_controller): features by joint name, one
+    effort command in newtons = action × 10, no stamp on the command."""
+    joint = {"topic": "joint_states", "type": "sensor_msgs/JointState"}
+    data = {"robot": "cartpole", "observations": [
+        {**joint, "name": "cart_x", "field": "position[cart]", "low": -2.4, "high": 2.4},
+        {**joint, "name": "cart_v", "field": "velocity[cart]", "low": -5.0, "high": 5.0},
+        {**joint, "name": "pole_angle", "field": "position[pole]", "low": -0.5, "high": 0.5},
+        {**joint, "name": "pole_rate", "field": "velocity[pole]", "low": -5.0, "high": 5.0}],
+        "actions": {"topic": "/cart_effort_controller/commands", "type": "std_msgs/Float64MultiArray",
+                    "fields": [{"name": "force", "field": "data[0]", "low": -1.0, "high": 1.0, "scale": 10.0}]},
+        "reward": point_robot_data()["reward"], "timing": {"control_period": 0.02, "alignment": "exact"},
+        "episodes": {"reset": "sim_bridge/reset"}, "publishers": {"joint_states": ["sim_bridge"], "reward": ["sim_bridge"]}}
+    robot = load_interface(write(tmp_path, data))
+    assert robot.theta_shape == (1, 4) and robot.observation_topics == ("joint_states",)
+    msg = message_class("sensor_msgs/JointState")(name=["pole", "cart"], position=[0.1, -0.3], velocity=[2.0, 0.7])
+    msg.header.stamp = stamp(0, 40_000_000)
+    decoder, join = ObservationDecoder(robot), make_join(robot)
+    t_ns, parts = join.add("joint_states", stamp_of(msg), decoder.values("joint_states", msg))
+    assert t_ns == 40_000_000 and decoder.vector(parts).tolist() == [-0.3, 0.7, 0.1, 2.0]
+    command = CommandCodec(robot.actions).encode(2, np.array([-0.35]), 20_000_000)
+    assert list(command.data) == [-3.5] and not hasattr(command, "header")
+    unnamed = message_class("sensor_msgs/JointState")(name=["pole"], position=[0.1], velocity=[2.0])
+    with pytest.raises(ValueError):
+        decoder.values("joint_states", unnamed)  # the guard refuses it: no cart joint, no observation

@@ -308,7 +308,8 @@ class Learner(LifecycleNode):
                                     f"{reason}; θ in force stays, and the guard knows")
         if step.decision in ("rollback", "kept") or step.reason:
             self.get_logger().warn(f"iteration {p.iteration - 1}: {step.decision}: {step.reason}")
-        note = "  (rejected)" if self.rejected else NOTES.get(step.decision, "" if accepted else "  (unchanged)")
+        note = f"  (shadow: {step.decision})" if self.shadow else "  (rejected)" if self.rejected else NOTES.get(
+            step.decision, "" if accepted else "  (unchanged)")
         print(p.progress_line(note), flush=True)
         self.batch_started = time.monotonic()
         if p.done:
