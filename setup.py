@@ -15,6 +15,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/tasks", glob("config/tasks/*.yaml")),
+        (f"share/{PACKAGE}/config/interfaces", glob("config/interfaces/*.yaml")),
     ],
     install_requires=["setuptools"],
     # seeds as Ray tasks (--cluster ray); the tested closure is pinned in requirements-cluster.txt

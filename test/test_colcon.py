@@ -38,3 +38,5 @@ def test_colcon_build_installs_the_executables_found_through_the_ament_index(tmp
     assert "--run-dir" in helped.stdout
     shared = tmp_path / "install" / "dpo_ros" / "share" / "dpo_ros"
     assert (shared / "package.xml").exists() and (shared / "config" / "robot_adaptation.yaml").exists()
+    # the task config names its robot interface, which names the factory policy beside the task configs
+    assert (shared / "config" / "interfaces" / "point_robot.yaml").exists()
