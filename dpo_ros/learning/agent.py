@@ -25,7 +25,7 @@ class TaskSetup:
     theta0: np.ndarray
     task_model: TaskModel
     episodes: int  # episodes per batch, as the behaviour sees them
-    collect: Optional[Callable[[Callable, np.random.Generator], Rollout]]  # None: the batches come over ROS
+    collect: Optional[Callable[..., Rollout]]  # (behaviour, the runner's stream) -> batch; None: it comes over ROS
     returns: Callable[[Rollout], np.ndarray]  # the per-episode returns a summary reports
     references: Optional[Callable[[], dict]] = None  # task-specific reference returns for this seed
 
@@ -85,7 +85,8 @@ class DPOAgent:
     def last_report(self):
         return self.last_step.report if self.last_step is not None else None
 
-    def behaviour(self, rng: np.random.Generator, n_episodes: int):
+    def behaviour(self, rng, n_episodes: int):
+        """``rng`` is the runner's stream, which the deterministic learner never draws from."""
         policy, theta = self.setup.policy, self.dpo.theta.copy()
         return lambda states, episodes: policy.act(theta, states)
 
