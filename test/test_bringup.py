@@ -107,3 +107,29 @@ def test_the_fault_schedule_reaches_the_sim_as_a_control_step():
     config["seed"] = 0
     sim = node_commands(config, Path("/tmp/run"), "lockstep", 1.0)["sim_bridge"]
     assert "fault_from_step:=600" in sim and "compass_offset_deg:=20.0" in sim  # 3 batches × 4 × 50 steps
+
+
+def test_a_broken_interface_file_is_refused_before_anything_is_written(tmp_path, capsys):
+    from dpo_ros.config_files import task_interface_path
+
+    broken = tmp_path / "robot.yaml"
+    broken.write_text(task_interface_path().read_text().replace("field: angular_velocity.z", "field: angular_velocity.q"))
+    out = tmp_path / "run"
+    assert main(["robot-adaptation", "--out", str(out), "--interface", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert f"{broken}: observations[4].field" in err and "has no field 'q'" in err
+    assert not out.exists()
+
+
+def test_the_interface_file_reaches_every_node_that_reads_it(tmp_path):
+    from dpo_ros.config_files import task_interface_path
+
+    chosen = tmp_path / "robot.yaml"
+    chosen.write_text(task_interface_path().read_text().replace("../robot_factory_policy.yaml",
+                                                                str(task_interface_path().parents[1] /
+                                                                    "robot_factory_policy.yaml")))
+    commands = node_commands(build_config(parse_args(["robot-adaptation", "--out", str(tmp_path / "run"),
+                                                      "--interface", str(chosen)])), tmp_path, "lockstep", 1.0)
+    for node in ("controller", "learner", "recorder"):
+        assert f"interface:={chosen}" in commands[node], node
+    assert "shadow:=false" in commands["learner"]
