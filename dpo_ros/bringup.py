@@ -24,6 +24,7 @@ import subprocess
 import sys
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -208,7 +209,9 @@ def run(args) -> int:
         print(f"resuming the run in {out} at policy version {resume['version']}, episode {resume['episode']} (its "
               "stored config wins over the command line; the world goes on from a new start)", flush=True)
     robot = load_interface(config_interface_path(config))
-    write_references(store, config, robot)
+    # The offline references take seconds (38 s under a load of 19): they run beside the first nodes' start-up and
+    # are in place before the learner, the last node to start, reads them.
+    references = ThreadPoolExecutor(max_workers=1).submit(write_references, store, config, robot)
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     env = ros_environment(args.domain_id)
@@ -220,14 +223,17 @@ def run(args) -> int:
             print(f"error: ROS domain {args.domain_id} already has nodes named {', '.join(clash)}; stop them or pick "
                   "another --domain-id", file=sys.stderr, flush=True)
             return 2
-        print(f"{config['task']} ({robot.robot}, {robot.path.name}) over ROS 2 ({args.mode}, {config['batch']['mode']}), seed {config['seed']}, "
-              f"{config['iterations']} iterations, domain {args.domain_id} -> {out}\n"
+        print(f"{config['task']} ({robot.robot}, {robot.path.name}) over ROS 2 ({args.mode}, "
+              f"{config['batch']['mode']}), seed {config['seed']}, {config['iterations']} iterations, "
+              f"domain {args.domain_id} -> {out}\n"
               f"operate it with: python -m dpo_ros.ctl --domain-id {args.domain_id} status | pause | resume | hold | "
               "release | fault VALUE | param get|set NODE NAME [VALUE]", flush=True)
         processes = {}
         started = time.monotonic()
         try:
             for name, command in commands.items():
+                if name == "learner":
+                    references.result()
                 processes[name] = launch(name, command, env, logs)
                 if name in MANAGED:
                     bring_up(manager, [f"/{name}"], timeout=30.0)

@@ -113,7 +113,7 @@ def test_a_broken_interface_file_is_refused_before_anything_is_written(tmp_path,
     from dpo_ros.config_files import task_interface_path
 
     broken = tmp_path / "robot.yaml"
-    broken.write_text(task_interface_path().read_text().replace("field: angular_velocity.z", "field: angular_velocity.q"))
+    broken.write_text(task_interface_path().read_text().replace("angular_velocity.z", "angular_velocity.q"))
     out = tmp_path / "run"
     assert main(["robot-adaptation", "--out", str(out), "--interface", str(broken)]) == 2
     err = capsys.readouterr().err

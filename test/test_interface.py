@@ -308,7 +308,8 @@ def test_a_ros2_control_robot_fits_the_schema_joint_states_in_forward_command_ou
         "actions": {"topic": "/cart_effort_controller/commands", "type": "std_msgs/Float64MultiArray",
                     "fields": [{"name": "force", "field": "data[0]", "low": -1.0, "high": 1.0, "scale": 10.0}]},
         "reward": point_robot_data()["reward"], "timing": {"control_period": 0.02, "alignment": "exact"},
-        "episodes": {"reset": "sim_bridge/reset"}, "publishers": {"joint_states": ["sim_bridge"], "reward": ["sim_bridge"]}}
+        "episodes": {"reset": "sim_bridge/reset"},
+        "publishers": {"joint_states": ["sim_bridge"], "reward": ["sim_bridge"]}}
     robot = load_interface(write(tmp_path, data))
     assert robot.theta_shape == (1, 4) and robot.observation_topics == ("joint_states",)
     msg = message_class("sensor_msgs/JointState")(name=["pole", "cart"], position=[0.1, -0.3], velocity=[2.0, 0.7])

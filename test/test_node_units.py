@@ -93,7 +93,8 @@ def guard_with_clock():
 def test_the_guard_uses_only_what_the_configured_publisher_sent_and_decodes():
     refusals, log, _ = guard_with_clock()
     used = []
-    callback = refusals.guarded("transitions", "/controller", lambda d: decode_transition(d, 9, 2), used.append, "feeds the learner")
+    callback = refusals.guarded("transitions", "/controller", lambda d: decode_transition(d, 9, 2), used.append,
+                                "feeds the learner")
     good = encode_transition(5, 1, np.zeros(9), np.zeros(2))
     for msg, source in ((good, "/intruder"), (good, None), ([1.0, 2.0, 3.0], "/controller"),
                         (Undecodable("truncated"), "/controller"), (good, "/controller")):

@@ -44,7 +44,8 @@ def test_no_random_number_generator_in_the_learner_or_the_nodes():
     # Determinism and "zero random actions" rest on it: nothing in core, the adaptation loop (its excitation
     # design included), the nodes, the robot interface or the learner's shared modules may draw.
     banned = {"random", "default_rng", "SeedSequence", "Generator", "RandomState", "secrets"}
-    files = [f for part in ("core", "adaptation", "nodes", "interface", "learning") for f in sorted((ROOT / "dpo_ros" / part).glob("*.py"))]
+    parts = ("core", "adaptation", "nodes", "interface", "learning")
+    files = [f for part in parts for f in sorted((ROOT / "dpo_ros" / part).glob("*.py"))]
     assert len(files) > 10
     found = {str(f.relative_to(ROOT)): sorted(code_names(f) & banned) for f in files}
     assert {f: names for f, names in found.items() if names} == {}

@@ -22,7 +22,8 @@ def test_a_shadow_learner_pushes_nothing_and_records_the_offline_proposals(tmp_p
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     factory = load_factory_theta()
     # No parameter set reached the controller: it ran version 0, the factory θ, throughout.
-    assert {v: np.asarray(t).tolist() for v, t in RunStore(out).load_versions().items()} == {0: factory.ravel().tolist()}
+    versions = {v: np.asarray(t).tolist() for v, t in RunStore(out).load_versions().items()}
+    assert versions == {0: factory.ravel().tolist()}
     with Reader(out / "bag") as reader:
         updates = bag_messages(reader, "/policy_updates")
         proposals = [read_proposal(m.data) for m in bag_messages(reader, "/learner/proposals")]

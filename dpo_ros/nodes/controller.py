@@ -17,7 +17,8 @@ on the latched ``policy_updates`` topic. Every policy action is published on
 ``transitions`` (step, version, observation, action) for the learner and the
 audit. The robot is the interface file of the ``interface`` parameter (default: the robot-adaptation task
 config's, ``dpo_ros.interface``): θ's shape and the factory θ, the observation topics and how they are joined
-into one observation per step, the allowed publishers, the command message. If sensor data goes stale for ``stale_timeout`` wall seconds or an
+into one observation per step, the allowed publishers, the command message. If sensor data goes stale for
+``stale_timeout`` wall seconds or an
 observation holds NaN/Inf, the controller commands zero and says so; it
 resumes when valid data returns. Those safety stops are not policy actions
 and are not published as transitions. A lockstep simulator holding for the

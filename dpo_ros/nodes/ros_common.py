@@ -33,7 +33,8 @@ LATCHED_QOS = QoSProfile(depth=4096, reliability=ReliabilityPolicy.RELIABLE, his
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-QOS_BY_NAME = {"stream": STREAM_QOS, "history": HISTORY_QOS, "latched": LATCHED_QOS, "sensor_data": qos_profile_sensor_data}
+QOS_BY_NAME = {"stream": STREAM_QOS, "history": HISTORY_QOS, "latched": LATCHED_QOS,
+               "sensor_data": qos_profile_sensor_data}
 
 
 def qos_named(name: str) -> QoSProfile:
