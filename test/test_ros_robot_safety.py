@@ -63,17 +63,22 @@ def test_a_dead_controller_stops_the_realtime_robot_until_commands_resume(tmp_pa
             diagnostics, executed = Diagnostics(node), []
             node.create_subscription(TwistStamped, "sim_bridge/executed_cmd_vel", lambda m: executed.append(m),
                                      HISTORY_QOS)
-            assert spin_until(lambda: len(executed) > 20, 30.0), "the robot never ran"
+            assert spin_until(lambda: len(executed) > 20), "the robot never ran"
             kill(controller)
+            # Under load a live controller can miss the 0.3 s too (a starved process): the stop after the kill is
+            # the first status to report one, whatever the count before it.
             stopped = diagnostics.first(spin_until, "sim_bridge", lambda s: "no command for" in s.message)
             assert stopped.level == Status.WARN
             assert "the robot is stopped (zero command)" in stopped.message
-            assert values_of(stopped)["command timeouts"] == "1"
+            timeouts = int(values_of(stopped)["command timeouts"])
+            assert timeouts >= 1
             count = len(executed)
             controller = start_active_controller(params, domain, tmp_path / "controller2.log")
-            assert spin_until(lambda: len(executed) > count + 20, 30.0), "commands did not resume"
-            diagnostics.first(spin_until, "sim_bridge",  # a status after the stop that no longer reports it
-                              lambda s: "no command for" not in s.message and values_of(s)["command timeouts"] == "1")
+            assert spin_until(lambda: len(executed) > count + 20), "commands did not resume"
+            later = diagnostics.statuses["sim_bridge"].index(stopped)
+            assert spin_until(lambda: any(  # a status after the stop that no longer reports it
+                "no command for" not in s.message and int(values_of(s)["command timeouts"]) >= timeouts
+                for s in diagnostics.statuses["sim_bridge"][later + 1:])), diagnostics.statuses["sim_bridge"][-1]
     finally:
         stop(controller, sim)
     log = (tmp_path / "sim.log").read_text()

@@ -314,7 +314,7 @@ class Learner(LifecycleNode):
         self.batch_started = time.monotonic()
         if p.done:
             self.phase = "done"
-            finish_run(p.store, self.config, p.history, p.references(), self.robot)
+            finish_run(p.store, self.config, p.history, p.references(), self.robot, self.refusals.values())
             self.get_logger().info(f"run complete: {p.store.root}")
             self.finished = True
             return
