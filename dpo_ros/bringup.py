@@ -40,7 +40,7 @@ from .learning.agent import DPO_VARIANTS
 from .learning.config import ConfigError, resolve_with_options
 from .learning.robot_task import theta0_of
 from .lifecycle_manager import TransitionFailed, bring_down, bring_up
-from .nodes.ros_common import LAUNCHER_ENV
+from .nodes.ros_common import DIAGNOSTICS_PERIOD_S, LAUNCHER_ENV
 from .nodes.run_store import RunStore
 from .ros_client import NodeMissing, session
 from .tasks.robot import task_world
@@ -238,6 +238,8 @@ def run(args) -> int:
                 if name in MANAGED:
                     bring_up(manager, [f"/{name}"], timeout=30.0)
             code = supervise(processes, logs)
+            if code == 0:  # one more /diagnostics period: every node's last status is out (and in the bag)
+                time.sleep(1.5 * DIAGNOSTICS_PERIOD_S)
         except KeyboardInterrupt:
             print("\ninterrupted: stopping the nodes; run again with the same --out to resume", flush=True)
             code = 130
