@@ -31,7 +31,7 @@ def test_a_shadow_learner_pushes_nothing_and_records_the_offline_proposals(tmp_p
     assert [p["iteration"] for p in proposals] == [0, 1] and {p["version_in_force"] for p in proposals} == {0}
     # The first batch is the offline runner's, so the first proposal is its first update, bit for bit; the second
     # batch ran the factory θ again, and the learner learned from it as such.
-    thetas, _, _ = offline_run(1)
+    thetas, _, _ = offline_run(2)  # of one iteration, the guard's last step would hand back the incumbent (final)
     assert proposals[0]["theta_proposed"].tobytes() == np.asarray(thetas[1]).tobytes()
     assert all(p["theta_in_force"].tobytes() == factory.tobytes() for p in proposals)
     assert proposals[0]["decision"] == "update"
