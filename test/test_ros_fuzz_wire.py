@@ -2,6 +2,7 @@
 the learner, the controller and the simulator read, the latched ones included, during a lockstep bringup run."""
 import json
 import sys
+import time
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped, Vector3, Vector3Stamped
@@ -94,15 +95,34 @@ def test_malformed_and_forged_messages_on_every_subscribed_topic_change_nothing_
                 sent[topic] = sent.get(topic, 0) + 1
 
         barrage(1)  # before the run: the latched and history topics hand these to every node that starts
+        last, held = [1, time.monotonic()], [True]
 
         def step():
             while seen:
-                barrage(seen.pop())
+                last[0] = seen.pop()
+                barrage(last[0])
+            if held[0] and time.monotonic() - last[1] > 0.25:  # while the world is held: the streams go on
+                last[1] = time.monotonic()
+                barrage(last[0])
             return False
-        # every stream has a reader (the recorder reads them all)
-        return step, lambda: all(p.get_subscription_count() >= 1 for p in pubs.values())
 
-    code, output = run_bringup_beside(bringup_args(out, domain), domain, fuzz)
+        def ready():
+            # The simulator is held (not the learner or the controller, which must discover this node to be handed
+            # anything): until the recorder reads every stream and both have refused this node on all they read.
+            held[0] = not (all(p.get_subscription_count() >= 1 for p in pubs.values())
+                           and all(refused_in_log(name) for name in ("learner", "controller")))
+            return not held[0]
+        return step, ready
+
+    def refused_in_log(name):
+        log = out / "logs" / f"{name}.log"
+        lines = log.read_text().splitlines() if log.exists() else []
+        return all(any(f" {topic} " in line and "from /intruder: only /" in line for line in lines)
+                   for topic in reads[name])
+
+    reads = {"learner": ["transitions", "reward", "policy_updates"], "sim_bridge": ["cmd_vel"],
+             "controller": ["imu", "magnetic_field", "velocity", "goal_compass", "/sim_bridge/holding"]}
+    code, output = run_bringup_beside(bringup_args(out, domain), domain, fuzz, hold="sim_bridge.node")
     assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]
     thetas = json.loads((out / "thetas_seed0.json").read_text())
     assert thetas == offline_run(3)[0]  # nothing forged was used, bit for bit
@@ -110,8 +130,6 @@ def test_malformed_and_forged_messages_on_every_subscribed_topic_change_nothing_
     assert all(tuple(theta) in ran for theta in RunStore(out).load_versions().values())  # no forged first writer
     assert min(sent.values()) > 20
     logs = {name: (out / "logs" / f"{name}.log").read_text() for name in ("learner", "controller", "sim_bridge")}
-    reads = {"learner": ["transitions", "reward", "policy_updates"], "sim_bridge": ["cmd_vel"],
-             "controller": ["imu", "magnetic_field", "velocity", "goal_compass", "/sim_bridge/holding"]}
     # The learner's counts from its summary: its last /diagnostics before it ends may reach nobody (under load
     # the probe's newest learner status was from the first iteration, 9 refusals in).
     learner_counts = json.loads((out / "summary.json").read_text())["refused"]
