@@ -244,6 +244,44 @@ def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
     assert stored == [(0, 0), (0, 1), (1, 2), (1, 3), (2, 4), (2, 5)]
 
 
+def test_a_learner_activated_late_loses_no_episode(tmp_path):
+    """Configured, not yet active, while the simulator holds at the end of its first episode (as when a lost
+    configure response is sent again 5 s later): the learner waits — the run is the offline one, bit for bit.
+    Before, an inactive learner paused: it released the held world and dropped the episode."""
+    from std_msgs.msg import Header
+    from lifecycle_msgs.msg import Transition
+
+    from dpo_ros.lifecycle_manager import change_state
+
+    out, domain = tmp_path / "run", new_domain()
+    config = resolve_config("robot-adaptation", "dpo", SMALL)
+    config.update(iterations=2, seed=0)
+    RunStore(out).save_config(config)
+    commands = node_commands(config, out, "lockstep", 1.0)
+    env = ros_env(domain)
+    logs = {name: open(tmp_path / f"{name}.log", "ab") for name in commands}
+    procs = {}
+    try:
+        for name in commands:
+            procs[name] = subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
+            if name == "controller":
+                with session(domain, "test_lifecycle_manager") as manager:
+                    bring_up(manager, ["/controller"], timeout=PATIENCE_S)
+        with probe_node(domain) as (node, spin_until):
+            holds = []
+            node.create_subscription(Header, "sim_bridge/holding", holds.append, STREAM_QOS)
+            with session(domain, "test_lifecycle_manager") as manager:
+                change_state(manager, "/learner", Transition.TRANSITION_CONFIGURE, PATIENCE_S)
+            assert spin_until(lambda: len(holds) >= 30), "the simulator never held"  # ≥ 3 s held, configured
+            with session(domain, "test_lifecycle_manager") as manager:
+                change_state(manager, "/learner", Transition.TRANSITION_ACTIVATE, PATIENCE_S)
+        assert procs["learner"].wait(180) == 0
+    finally:
+        stop(*procs.values())
+    assert json.loads((out / "thetas_seed0.json").read_text()) == offline_run(2)[0]
+    assert [(it, ep) for it, ep, _ in RunStore(out).all_episodes()] == [(0, 0), (0, 1), (1, 2), (1, 3)]
+
+
 def set_theta(node, spin_until, values):
     client = node.create_client(SetParameters, "/controller/set_parameters")
     value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=list(values))

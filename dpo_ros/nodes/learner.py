@@ -103,7 +103,7 @@ class Learner(LifecycleNode):
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dpo_update", initializer=lambda:
                                        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), niceness))
         self.buffers, self.pending, self.phase = StepBuffers(), None, "unconfigured"
-        self.active = self.paused = False
+        self.active = self.paused = self.started = False  # started: active once since configured
         self.exit_code, self.finished, self.stale, self.released, self.computed = 0, False, 0, -1, None
         self.rejected, self.update_seconds, self.settle_seconds = None, None, value("settle_seconds")
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
@@ -149,11 +149,11 @@ class Learner(LifecycleNode):
         self.pool.submit(lambda: None).result()  # an update in flight ends; it is dropped with the rest
         self._load(self.progress.store)
         self.phase, self.pending, self.computed, self.buffers = "unconfigured", None, None, StepBuffers()
-        self.paused = False
+        self.paused = self.started = False
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.active = True  # the tick resumes a paused run
+        self.active = self.started = True  # the tick resumes a paused run
         self.get_logger().info(f"active: learning from iteration {self.progress.iteration}")
         return TransitionCallbackReturn.SUCCESS
 
@@ -177,6 +177,8 @@ class Learner(LifecycleNode):
             return
         if self.pending is not None and not self.pending.done():
             return
+        if not self.active and not self.started:
+            return  # configured, never active yet: the world holds for it and nothing it sent is dropped
         if not self.active and self.phase in ("collecting", "paused", "updating"):
             self._pause()
         elif self.paused and self.phase in ("collecting", "paused"):  # a release may have been under way
