@@ -208,21 +208,29 @@ def test_realtime_continuous_run_learns_from_unbroken_windows_of_one_policy_vers
     assert "command latency over the run: median" in (out / "logs" / "sim_bridge.log").read_text()
 
 
-def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
+def start_lockstep_nodes(tmp_path, iterations, procs, managed=MANAGED):
+    """A stored run's nodes started as bringup starts them (recorder, controller, sim, learner) into ``procs`` (the
+    caller stops them, also when a start fails), each of ``managed`` brought up before the next starts: (run
+    directory, domain, commands, environment, logs)."""
     out, domain = tmp_path / "run", new_domain()
     config = resolve_config("robot-adaptation", "dpo", SMALL)
-    config.update(iterations=3, seed=0)
+    config.update(iterations=iterations, seed=0)
     RunStore(out).save_config(config)
     commands = node_commands(config, out, "lockstep", 1.0)
     env = ros_env(domain)
     logs = {name: open(tmp_path / f"{name}.log", "ab") for name in commands}
+    for name in commands:  # bringup's order: the controller active before the sim starts
+        procs[name] = subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
+        if name in managed:
+            with session(domain, "test_lifecycle_manager") as manager:
+                bring_up(manager, [f"/{name}"], timeout=PATIENCE_S)
+    return out, domain, commands, env, logs
+
+
+def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
     procs = {}
     try:
-        for name in commands:  # bringup's order: the controller active before the sim starts
-            procs[name] = subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
-            if name in MANAGED:
-                with session(domain, "test_lifecycle_manager") as manager:
-                    bring_up(manager, [f"/{name}"], timeout=PATIENCE_S)
+        out, domain, commands, env, logs = start_lockstep_nodes(tmp_path, 3, procs)
         # Kill the learner in the middle of the second batch: one of its episodes stored, one not yet.
         deadline = time.monotonic() + 120
         while not list((out / "batches" / "0001").glob("episode_*.npz")):
@@ -253,20 +261,9 @@ def test_a_learner_activated_late_loses_no_episode(tmp_path):
 
     from dpo_ros.lifecycle_manager import change_state
 
-    out, domain = tmp_path / "run", new_domain()
-    config = resolve_config("robot-adaptation", "dpo", SMALL)
-    config.update(iterations=2, seed=0)
-    RunStore(out).save_config(config)
-    commands = node_commands(config, out, "lockstep", 1.0)
-    env = ros_env(domain)
-    logs = {name: open(tmp_path / f"{name}.log", "ab") for name in commands}
     procs = {}
     try:
-        for name in commands:
-            procs[name] = subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
-            if name == "controller":
-                with session(domain, "test_lifecycle_manager") as manager:
-                    bring_up(manager, ["/controller"], timeout=PATIENCE_S)
+        out, domain, *_ = start_lockstep_nodes(tmp_path, 2, procs, managed=("controller",))
         with probe_node(domain) as (node, spin_until):
             holds = []
             node.create_subscription(Header, "sim_bridge/holding", holds.append, STREAM_QOS)
