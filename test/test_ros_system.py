@@ -521,6 +521,22 @@ def test_controller_lifecycle_holds_when_inactive_and_drives_when_active(tmp_pat
         stop(proc)
 
 
+def test_an_identified_subscription_ignores_an_event_queued_before_it_was_destroyed():
+    """The events executor can run a drain timer's or doorbell's event after ``destroy()`` (a controller taken
+    through cleanup with data flowing died of it): the late drain must neither raise nor take or deliver."""
+    from std_msgs.msg import Header
+
+    from dpo_ros.nodes.publisher_identity import IdentifiedSubscription
+
+    delivered = []
+    with probe_node(new_domain()) as (node, spin_until):
+        subscription = IdentifiedSubscription(node, Header, "late_drain", STREAM_QOS,
+                                              lambda msg, publisher: delivered.append(msg))
+        subscription.destroy()
+        subscription._drain()  # what the executor does with the queued event
+    assert delivered == []
+
+
 def test_sim_bridge_rejects_malformed_commands_and_clips_out_of_range(tmp_path):
     domain, log = new_domain(), tmp_path / "sim.log"
     proc = start("sim_bridge.node", {"seed": 0, "mode": "lockstep", "controller_node": "test_probe"}, domain, log)

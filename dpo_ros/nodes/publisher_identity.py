@@ -96,12 +96,15 @@ class IdentifiedSubscription:
             raise MemoryError("rcutils_uint8_array_init failed")
         self._fini = rcutils.rcutils_uint8_array_fini
         self.info = _MessageInfo()
+        self.closed = False
         self.doorbell = node.create_subscription(msg_type, topic, lambda data: self._drain(), qos, raw=True)
         # On the steady clock: a node with use_sim_time would otherwise drain only when /clock moves, and a
         # lockstep simulator holding for the learner moves no clock (the learner missed a segment's last message).
         self.timer = node.create_timer(drain_period_s, self._drain, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _drain(self) -> None:
+        if self.closed:  # the events executor can still run a timer or doorbell event queued before destroy()
+            return
         with self.handle:
             while self.rcl.rcl_take_serialized_message(self.handle.pointer, ctypes.byref(self.buffer),
                                                        ctypes.byref(self.info), None) == RCL_RET_OK:
@@ -131,6 +134,7 @@ class IdentifiedSubscription:
         return self.names.get(gid)
 
     def destroy(self) -> None:
+        self.closed = True
         self.node.destroy_subscription(self.doorbell)
         self.node.destroy_timer(self.timer)
         self.handle.destroy_when_not_in_use()
