@@ -38,9 +38,8 @@ from .experiments.show import show_run
 from .interface import InterfaceError, RobotInterface, load_interface
 from .learning.agent import DPO_VARIANTS
 from .learning.config import ConfigError, resolve_with_options
-from .learning.recovery import recovery
 from .learning.robot_task import theta0_of
-from .learning.summary import write_json_atomic
+from .learning.summary import add_incumbent, write_json_atomic
 from .lifecycle_manager import TransitionFailed, bring_down, bring_up
 from .nodes.ros_common import DIAGNOSTICS_PERIOD_S, LAUNCHER_ENV
 from .nodes.run_store import RunStore
@@ -267,11 +266,9 @@ def measure_incumbent(out: Path, config: dict) -> None:
     simulation on the references' episodes as the offline runner measures it, goes into summary.json. This is
     the simulator's business, so bringup does it, not the learner (which runs on hardware too)."""
     summary = json.loads((out / "summary.json").read_text())
-    measured = robot_incumbent_return(config, config["seed"], np.asarray(summary["theta_final"][0]))
-    s, reference = summary["summary"], summary["reference"]
-    s["incumbent_return"], s["incumbent_recovery"] = measured["return"], recovery(measured["return"], reference)[0]
-    s["incumbent_minus_prefault"] = measured["return"] - reference["prefault_return"]
-    summary["incumbent_per_seed"] = [measured]
+    theta = np.asarray(summary["theta_final"][0])
+    summary["incumbent_per_seed"] = [robot_incumbent_return(config, config["seed"], theta)]
+    add_incumbent(summary, summary["incumbent_per_seed"])
     write_json_atomic(out / "summary.json", summary)
 
 

@@ -60,3 +60,12 @@ def test_a_failing_summary_loses_no_finished_seed_and_resume_completes_it(tmp_pa
     assert main(NOFAULT + ["--seeds", "2", "--workers", "1", "--out", str(out), "--resume"]) == 0
     assert reran == [] and (out / "summary.json").is_file()
     assert json.loads((out / "summary.json").read_text())["seeds"] == [0, 1]
+
+
+def test_the_incumbent_fields_are_the_mean_measurement_against_the_references():
+    from dpo_ros.learning.summary import add_incumbent
+
+    summary = {"summary": {}, "reference": {"prefault_return": 4.0, "postfault_return": 2.0}}
+    add_incumbent(summary, [{"return": 3.0}, {"return": 4.0}])
+    assert summary["summary"] == {"incumbent_return": 3.5, "incumbent_recovery": 0.75,
+                                  "incumbent_minus_prefault": -0.5}

@@ -51,16 +51,21 @@ def summarise(config: dict, results: list[dict]) -> dict:
             summary["summary"]["recovery_note"] = note
         summary["summary"]["final_minus_prefault"] = final - summary["reference"]["prefault_return"]
         if all("return" in r.get("incumbent", {}) for r in results):
-            incumbent = float(np.mean([r["incumbent"]["return"] for r in results]))
-            summary["summary"]["incumbent_return"] = incumbent
-            summary["summary"]["incumbent_recovery"] = recovery(incumbent, summary["reference"])[0]
-            summary["summary"]["incumbent_minus_prefault"] = incumbent - summary["reference"]["prefault_return"]
+            add_incumbent(summary, [r["incumbent"] for r in results])
     if all("incumbent" in r for r in results):
         summary["incumbent_per_seed"] = [r["incumbent"] for r in results]
     if results[0]["visitation"]:
         summary["visitation"] = {k: np.mean([r["visitation"][k] for r in results], axis=0).tolist()
                                  for k in results[0]["visitation"]}
     return summary
+
+
+def add_incumbent(summary: dict, measured: list[dict]) -> None:
+    """The final incumbent's return (mean over seeds of each seed's fresh measurement) against the references."""
+    incumbent = float(np.mean([m["return"] for m in measured]))
+    summary["summary"]["incumbent_return"] = incumbent
+    summary["summary"]["incumbent_recovery"] = recovery(incumbent, summary["reference"])[0]
+    summary["summary"]["incumbent_minus_prefault"] = incumbent - summary["reference"]["prefault_return"]
 
 
 def excitation_totals(results: list[dict]) -> dict:
