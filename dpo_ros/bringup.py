@@ -28,6 +28,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from lifecycle_msgs.srv import ChangeState
 
 from sim_bridge.world import WORLD_KEYS, WorldConfig
 
@@ -46,6 +47,9 @@ from .nodes.run_store import RunStore
 from .ros_client import NodeMissing, session
 from .tasks.robot import task_world
 
+# A managed node's lifecycle services appear once its process has imported and initialised: 2-5 s idle, over 30 s
+# at a load average of 15-20. Its process living, bringup waits this long for them.
+START_UP_S = 180.0
 MANAGED = ("controller", "learner")  # lifecycle nodes, brought up in start order and down in reverse
 IDENTIFIED_READERS = 2  # per topic a node reads with publisher identity: the hidden reader and its doorbell
 DISCOVERY_S = 2.0  # how long to look for nodes of the same names before starting any
@@ -210,8 +214,9 @@ def run(args) -> int:
         print(f"resuming the run in {out} at policy version {resume['version']}, episode {resume['episode']} (its "
               "stored config wins over the command line; the world goes on from a new start)", flush=True)
     robot = load_interface(config_interface_path(config))
-    # The offline references take seconds (38 s under a load of 19): they run beside the first nodes' start-up and
-    # are in place before the learner, the last node to start, reads them.
+    # The offline references take seconds (38 s under a load of 19): they run beside the recorder's and the
+    # controller's start-up and are in place before the simulator starts, so its stall clock (wait_timeout)
+    # counts the learner's start-up only.
     references = ThreadPoolExecutor(max_workers=1).submit(write_references, store, config, robot)
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
@@ -233,10 +238,13 @@ def run(args) -> int:
         started = time.monotonic()
         try:
             for name, command in commands.items():
-                if name == "learner":
+                if name in ("sim_bridge", "learner"):  # from the world's start on, it waits only for its learner
                     references.result()
                 processes[name] = launch(name, command, env, logs)
                 if name in MANAGED:
+                    if not manager.offered(ChangeState, f"/{name}/change_state", START_UP_S,
+                                           lambda: processes[name].poll() is None):
+                        raise NodeMissing(f"{name} offered no lifecycle services within {START_UP_S:g} s of start")
                     bring_up(manager, [f"/{name}"], timeout=30.0)
             code = supervise(processes, logs)
             if code == 0:  # one more /diagnostics period: every node's last status is out (and in the bag)

@@ -35,9 +35,7 @@ class Session:
     def call(self, srv_type, service: str, request, timeout: float | None = None):
         """The response of ``service``; NodeMissing if it is not offered or does not answer within ``timeout``."""
         timeout = self.call_timeout if timeout is None else timeout
-        client = self._clients.get(service)
-        if client is None:
-            client = self._clients[service] = self.node.create_client(srv_type, service)
+        client = self._client(srv_type, service)
         if not self.spin_until(client.service_is_ready, timeout):
             raise NodeMissing(f"{service} is not offered on ROS domain {self.domain_id} (is the node running?)")
         # A request sent the moment the service looks ready can lose its response (the server's response writer
@@ -49,6 +47,17 @@ class Session:
                 return future.result()
             client.remove_pending_request(future)
         raise NodeMissing(f"{service} did not answer within {timeout:g} s")
+
+    def offered(self, srv_type, service: str, timeout: float, alive=lambda: True) -> bool:
+        """Whether ``service`` is offered within ``timeout``, looking only while ``alive()`` (its process lives)."""
+        client = self._client(srv_type, service)
+        self.spin_until(lambda: client.service_is_ready() or not alive(), timeout)
+        return client.service_is_ready()
+
+    def _client(self, srv_type, service: str):
+        if service not in self._clients:
+            self._clients[service] = self.node.create_client(srv_type, service)
+        return self._clients[service]
 
     def node_names(self, settle: float) -> set[str]:
         """Fully qualified names of the other nodes seen on the domain after ``settle`` seconds of discovery."""

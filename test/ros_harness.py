@@ -127,7 +127,7 @@ def read_to_first_iteration(bringup: subprocess.Popen) -> list[str]:
         lines.append(line)
         if line.startswith("iter    1/"):
             return lines
-    raise AssertionError("".join(lines) + bringup.stderr.read())
+    raise AssertionError("".join(lines) + (bringup.stderr.read() if bringup.stderr else ""))
 
 
 def children_of(pid: int) -> list[int]:

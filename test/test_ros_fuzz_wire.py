@@ -43,6 +43,9 @@ def stamp_of(step):
     return Time(sec=sec, nanosec=nanosec)
 
 
+BURST = 25  # barrages sent at once while the world is held, each one refused and counted by every reader
+
+
 def test_malformed_and_forged_messages_on_every_subscribed_topic_change_nothing_and_are_reported(tmp_path):
     """A node beside a lockstep run publishes, on every topic a node of the graph subscribes to, forged messages
     that would decode (a different action, reward, θ or hold at real steps), malformed ones and truncated bytes:
@@ -108,11 +111,25 @@ def test_malformed_and_forged_messages_on_every_subscribed_topic_change_nothing_
 
         def ready():
             # The simulator is held (not the learner or the controller, which must discover this node to be handed
-            # anything): until the recorder reads every stream and both have refused this node on all they read.
-            held[0] = not (all(p.get_subscription_count() >= 1 for p in pubs.values())
-                           and all(refused_in_log(name) for name in ("learner", "controller")))
+            # anything): until the recorder reads every stream and both have refused this node on all they read;
+            # then a burst of BURST barrages, and on until both report at least BURST refusals on every topic.
+            if not burst:
+                if not (all(p.get_subscription_count() >= 1 for p in pubs.values())
+                        and all(refused_in_log(name) for name in ("learner", "controller"))):
+                    return False
+                for _ in range(BURST):
+                    barrage(last[0])
+                burst.append(True)
+            held[0] = not all(reported(name, topic) >= BURST for name in ("learner", "controller")
+                              for topic in reads[name])
             return not held[0]
         return step, ready
+
+    burst = []
+
+    def reported(name, topic):
+        values = {v.key: v.value for v in statuses[name].values} if name in statuses else {}
+        return int(values.get(f"refused on {topic} from /intruder (foreign)", 0))
 
     def refused_in_log(name):
         log = out / "logs" / f"{name}.log"
@@ -139,6 +156,6 @@ def test_malformed_and_forged_messages_on_every_subscribed_topic_change_nothing_
             assert any(f" {topic} " in line and "from /intruder: only /" in line
                        for line in logs[name].splitlines()), (name, topic)
             key = f"refused on {topic} from /intruder (foreign)"
-            assert int(values[key]) > 20, (name, key, values)
+            assert int(values[key]) >= (BURST if name != "sim_bridge" else 20), (name, key, values)
         if name != "learner":
             assert statuses[name].level == b"\x01", (name, statuses[name].message)  # WARN

@@ -680,12 +680,17 @@ def test_bringup_refuses_a_domain_with_nodes_of_the_same_names(tmp_path, capsys,
         stop(squatter)
 
 
+# The stalled-run test's wait_timeout: the simulator's wait for the learner's first reset includes the learner's
+# start-up, which a loaded machine (load average 15-20) stretched past 5 s.
+STALL_S = 30
+
+
 def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
     from diagnostic_msgs.msg import DiagnosticStatus as Status
 
     domain = new_domain()
     args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "1000", "--out",
-            str(tmp_path / "run"), "--domain-id", str(domain), "--wait-timeout", "5",
+            str(tmp_path / "run"), "--domain-id", str(domain), "--wait-timeout", str(STALL_S),
             *[a for s in SMALL for a in ("--set", s)]]
     bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     learner = None
@@ -712,24 +717,29 @@ def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
 
 def run_bringup_beside(args, probe_domain, act, timeout=240, hold="dpo_ros.nodes.learner"):
     """Run bringup while another node plays on its domain: ``act(node)`` returns (step, ready); step() is called
-    every probe spin. The other node exists before bringup starts any node, and once the first iteration is
-    done the world is held (the process ``hold`` stopped) until ready(), i.e. until the other node's endpoints
-    are matched: the rest of the run happens with it in place, however long discovery takes (the run's
-    --wait-timeout must be 0). A stopped process takes no part in discovery, so by default the learner, which
-    none of the other node's topics need, is the one held (the simulator then waits at the end of the episode);
-    when the learner is the reader to match, hold the simulator (``sim_bridge.node``) instead."""
+    every probe spin. The other node exists before bringup starts any node, and as soon as the learner is active
+    the world is held (the process ``hold`` stopped) until ready(), i.e. until the other node's endpoints are
+    matched: the rest of the run, all of its batches, happens with it in place, however long discovery takes
+    (the run's --wait-timeout must be 0). The learner's own log says when it is active: bringup's relay of its
+    progress lags under load, and a short run could end before a first progress line came through. A stopped
+    process takes no part in discovery, so by default the learner, which none of the other node's topics need,
+    is the one held (the simulator then waits at the end of the episode); when the learner is the reader to
+    match, hold the simulator (``sim_bridge.node``) instead."""
+    learner_log = Path(args[args.index("--out") + 1]) / "logs" / "learner.log"
     bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
     held = None
     try:
         with probe_node(probe_domain, "intruder") as (node, spin_until):
             step, ready = act(node)
-            lines = read_to_first_iteration(bringup)
+            active = lambda: learner_log.exists() and "active: learning" in learner_log.read_text()  # noqa: E731
+            spin_until(lambda: step() or active() or bringup.poll() is not None)
+            assert active(), bringup.communicate(timeout=60)[0]
             held = child(bringup.pid, hold)
             os.kill(held, signal.SIGSTOP)
             assert spin_until(lambda: (step() or ready()) or bringup.poll() is not None), "never matched"
             os.kill(held, signal.SIGCONT)
             spin_until(lambda: step() or bringup.poll() is not None, timeout)
-        output = "".join(lines) + bringup.communicate(timeout=60)[0]
+        output = bringup.communicate(timeout=60)[0]
     finally:
         if held is not None:
             with contextlib.suppress(ProcessLookupError):
@@ -751,15 +761,16 @@ def test_a_foreign_cmd_vel_publisher_is_refused_counted_and_reported_while_the_r
     def attack(node):
         cmd = node.create_publisher(TwistStamped, "cmd_vel", STREAM_QOS)
         # answer every observation first, with full throttle: executed even once, θ or the audit would differ
-        heard = []
-        node.create_subscription(Vector3Stamped, "goal_compass", lambda m: heard.append(cmd.publish(
+        heard = node.create_subscription(Vector3Stamped, "goal_compass", lambda m: cmd.publish(
             fill_command(TwistStamped(), (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) // DT_NS,
-                         [1.0, 1.0], DT_NS))), STREAM_QOS)
+                         [1.0, 1.0], DT_NS)), STREAM_QOS)
         node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: reported.extend(
             s for s in m.status if s.name == "sim_bridge" and "other than the controller" in s.message),
             DIAGNOSTICS_QOS)
-        # an observation heard; the simulator's cmd_vel readers (publisher identity) and the recorder's matched
-        return lambda: False, lambda: heard and cmd.get_subscription_count() >= IDENTIFIED_READERS + 1
+        # the simulator's observations reach the attacker; its cmd_vel readers (publisher identity) and the
+        # recorder's have matched the attacker's commands
+        return lambda: False, lambda: (heard.get_publisher_count() >= 1
+                                       and cmd.get_subscription_count() >= IDENTIFIED_READERS + 1)
 
     code, output = run_bringup_beside(args, domain, attack)
     assert code == 0 and "0 mismatches, 0 random actions" in output, output[-3000:]

@@ -9,7 +9,8 @@ busy-loop process that ends by itself after ``--hog-seconds`` and is killed when
 ends (a failed run, Ctrl-C, SIGTERM; a SIGKILLed script takes them along through the parent-death signal).
 Interrupted, it still reports the runs that completed.
 
-Each run is one pytest process writing junit-xml into ``--out``; the report lists every test with its failures
+Each run is one pytest process writing junit-xml into ``--out``, and its tests' temporary directories (the
+runs' node logs) under ``--out``/run<N>-tmp, so a failure can be read afterwards; the report lists every test with its failures
 (failed or errored runs) out of the runs it took part in, and the script exits 1 if any test failed once.
 Run it inside a private network namespace, like every ROS test:
 
@@ -136,7 +137,7 @@ def main(argv=None) -> int:
             started = time.monotonic()
             with open(log, "w") as sink:
                 code = run_pytest([sys.executable, "-m", "pytest", "-q", "-rA", "-p", "no:cacheprovider",
-                                   f"--junit-xml={junit}", *files], sink)
+                                   f"--junit-xml={junit}", f"--basetemp={out / f'run{run}-tmp'}", *files], sink)
             seconds.append(time.monotonic() - started)
             if not junit.exists():
                 print(f"run {run}: pytest exited with {code} and wrote no junit-xml; see {log}", flush=True)
