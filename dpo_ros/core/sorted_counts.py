@@ -75,16 +75,14 @@ def runs_between(owners: list, cuts: list, n: int) -> tuple[np.ndarray, np.ndarr
 
 
 def _window(states: np.ndarray, lo: np.ndarray, hi: np.ndarray, below: np.ndarray, above: np.ndarray):
-    """Per query q, the positions [left, right) of [lo[q], hi[q]) — a block of ``states`` sorted in
-    itself — holding the states in [below[q], above[q]]: one binary search per run of queries on the same
-    block, so queries grouped by block take one per block."""
-    left, right = np.empty_like(lo), np.empty_like(lo)
-    runs = np.flatnonzero(np.diff(lo, prepend=-1))
-    for first, last in zip(runs, np.append(runs[1:], len(lo))):
-        start, block = lo[first], states[lo[first]:hi[first]]
-        left[first:last] = start + np.searchsorted(block, below[first:last], side="left")
-        right[first:last] = start + np.searchsorted(block, above[first:last], side="right")
-    return left, right
+    """Per query q, the positions [left, right) of [lo[q], hi[q]) holding the states in [below[q], above[q]].
+
+    ``states`` is sorted by cell, then value, and a one-dimensional grid's cell is monotone in the value,
+    so the whole array is sorted: a position found in it, clipped to the query's block, is the one a
+    search of the block alone finds (every state before the block is at most its first, every state
+    after it at least its last). One search for all queries."""
+    return (np.clip(np.searchsorted(states, below, side="left"), lo, hi),
+            np.clip(np.searchsorted(states, above, side="right"), lo, hi))
 
 
 def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_grid_cell: bool = False):
@@ -112,7 +110,7 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
         return first_true(left, right, predicate)
 
     # Run boundaries of each action: a bin edge wherever the coordinate steps up, and both sides of each break.
-    actions = np.argsort(cell, kind="stable")  # grouped by cell, as _window wants its queries
+    actions = np.argsort(cell, kind="stable")  # grouped by cell
     first_coord, last_coord = coord(lo[actions], actions), coord(hi[actions] - 1, actions)
     steps = last_coord - first_coord
     q_edge = np.repeat(actions, steps)
