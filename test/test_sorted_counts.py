@@ -145,3 +145,24 @@ def test_minigolf_theta_sequence_is_bit_identical_to_the_pair_enumeration(monkey
     assert not np.array_equal(fast[0], fast[-1])  # the policy moved: the comparison has something to compare
     for a, b in zip(fast, pairs):
         np.testing.assert_array_equal(a, b)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 60), bins=st.integers(1, 6))
+def test_window_in_the_whole_sorted_array_is_the_window_in_each_block(seed, n, bins):
+    # The one global search relies on the states sorted by cell then value being sorted as a whole (a
+    # 1-D grid's cell is monotone in the state); per query it must find what a search of its cell's
+    # block alone finds, for bounds below, inside and above the block, on lattice states with ties.
+    rng = np.random.default_rng(seed)
+    batch = random_cells(rng, n, 1.0)
+    grid = StateGrid([bins], [-0.4], [1.4])
+    cells = sorted_counts.sorted_cells(batch, grid, TaskModel())
+    q = rng.integers(0, n, 3 * n)
+    below = np.round(rng.uniform(-1.0, 2.0, len(q)) * 8) / 8
+    above = below + np.round(rng.uniform(0.0, 1.0, len(q)) * 8) / 8
+    left, right = sorted_counts._window(cells.states, cells.lo[q], cells.hi[q], below, above)
+    for k, sample in enumerate(q):
+        lo, hi = cells.lo[sample], cells.hi[sample]
+        block = cells.states[lo:hi]
+        assert left[k] == lo + np.searchsorted(block, below[k], side="left")
+        assert right[k] == lo + np.searchsorted(block, above[k], side="right")
