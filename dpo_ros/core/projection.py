@@ -117,15 +117,18 @@ def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, lam:
     form when no action is clipped; where outputs saturate, the point a straight-through gradient heads
     for). The lower end point is returned; ties keep W's. Deterministic.
     """
+    memo = _Memo()
+
     def loss(delta):
-        return clipped_loss(features, targets, weights, delta, lam, action_low, action_high)
+        return memo(("loss", delta.tobytes()),
+                    lambda: clipped_loss(features, targets, weights, delta, lam, action_low, action_high))
 
     residual = targets - features @ weights
     best, pieces = None, 1
     unclipped = solve_piece(features, residual, np.ones(residual.shape, bool), 0.0, lam)
     for start in (np.zeros_like(weights), unclipped):
         delta, value, used = _descend(features, targets, weights, residual, start, loss(start), lam, action_low,
-                                      action_high, max_pieces, loss)
+                                      action_high, max_pieces, loss, memo)
         pieces += used
         if best is None or value[0] < best[1][0]:
             best = (delta, value)
@@ -135,8 +138,24 @@ def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, lam:
                             step_norm=float(np.sqrt(np.sum(delta * delta))), pieces=pieces)
 
 
-def _descend(features, targets, weights, residual, delta, value, lam, action_low, action_high, max_pieces, loss):
-    """(Δ, its (loss, RMSE), pieces solved) of the descent from ``delta`` of loss ``value``."""
+class _Memo:
+    """Results of one projection's pure computations by their exact inputs: the two descents often reach
+    the same piece and the same local minimum, and then repeat its solves, neighbours and losses
+    (on the recorded Minigolf batches 6 of 11 and 6 of 14 solves). A repeat returns the very result."""
+
+    def __init__(self) -> None:
+        self.results = {}
+
+    def __call__(self, key, compute):
+        if key not in self.results:
+            self.results[key] = compute()
+        return self.results[key]
+
+
+def _descend(features, targets, weights, residual, delta, value, lam, action_low, action_high, max_pieces, loss,
+             memo: _Memo):
+    """(Δ, its (loss, RMSE), pieces solved) of the descent from ``delta`` of loss ``value``; pieces count
+    whether or not ``memo`` held their solution."""
     def piece(delta):
         raw = features @ (weights + delta)
         free = (raw > action_low) & (raw < action_high)
@@ -146,7 +165,8 @@ def _descend(features, targets, weights, residual, delta, value, lam, action_low
     used = 0
     while used < max_pieces:
         used += 1
-        step = solve_piece(features, residual, free, constant, lam) - delta
+        step = memo(("piece", free.tobytes(), constant),
+                    lambda: solve_piece(features, residual, free, constant, lam)) - delta
         for halving in range(HALVINGS):
             trial = loss(delta + step)
             if trial[0] < value[0]:
@@ -161,15 +181,18 @@ def _descend(features, targets, weights, residual, delta, value, lam, action_low
                 continue
         # A local minimum (the minimiser of its own piece, or no descent toward it). The clip makes the
         # loss non-convex: a neighbouring piece, one output nearer its bound toggled, can hold a lower one.
-        better, current = None, Piece.of(features, residual, free)
+        better, mask = None, free.tobytes()
+        current = lambda: memo(("statistics", mask), lambda: Piece.of(features, residual, free))
         squared_error = (np.clip(raw, action_low, action_high) - targets) ** 2
         for entry in _nearest_bound(raw, action_low, action_high):
             sample, output = np.unravel_index(entry, raw.shape)
             now_free = not free[sample, output]
             # A rank-one change of the piece; the output's clipped error leaves the constant when freed.
             error = squared_error[sample, output]
-            candidate = minimise(current.toggled(features, residual, sample, output, now_free),
-                                 constant - error if now_free else constant + error, lam, len(features))
+            toggled_constant = constant - error if now_free else constant + error
+            candidate = memo(("neighbour", mask, int(entry), toggled_constant),
+                             lambda: minimise(current().toggled(features, residual, sample, output, now_free),
+                                              toggled_constant, lam, len(features)))
             used += 1
             trial = loss(candidate)
             if trial[0] < value[0] and (better is None or trial[0] < better[1][0]):
