@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 
 from dpo_ros.core import LinearPolicy, RBFPolicy
 from dpo_ros.core.adam_projection import project_adam
-from dpo_ros.core import projection
+from dpo_ros.bench.projection_baseline import unmemoised_project
 from dpo_ros.core.projection import clipped_loss, nearest_optimal_targets, project, shifted_targets
 
 
@@ -398,13 +398,6 @@ def test_projection_is_no_worse_than_adam_on_recorded_batches():
             assert r["loss"]["exact"] <= r["loss"]["adam"] + 1e-12, (task, r)
 
 
-class _Forgetful(projection._Memo):
-    """A memo that recomputes every call: the projection as it runs without one."""
-
-    def __call__(self, key, compute):
-        return compute()
-
-
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.integers(1, 4), st.integers(1, 2),
        st.floats(0.0, 1.0), st.sampled_from([0.0, 1e-4, 1e-2, 0.1]))
@@ -413,8 +406,7 @@ def test_memoised_projection_is_bit_identical_to_recomputing_every_solve(seed, n
     # (the constant, the toggled entry, the free set) would hand one piece another's answer.
     phi, targets, w0 = _problem(seed, n, m, d, clip_share)
     remembered = project(phi, targets, w0, lam, -1.0, 1.0)
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(projection, "_Memo", _Forgetful)
-        recomputed = project(phi, targets, w0, lam, -1.0, 1.0)
+    recomputed = unmemoised_project(features=phi, targets=targets, weights=w0, lam=lam, action_low=-1.0,
+                                    action_high=1.0)
     for field in ("weights", "rmse_before", "rmse_after", "loss_after", "step_norm", "pieces"):
         np.testing.assert_array_equal(getattr(remembered, field), getattr(recomputed, field), err_msg=field)

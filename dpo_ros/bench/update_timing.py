@@ -113,11 +113,13 @@ def run(task: str, repeats: int = 7, warmup_updates: int = 20, overrides: tuple 
         proj = projection_baseline.compare(config, setup, batch, theta, repeats)
         r["projection_baseline"] = proj
         (now_wall, now_cpu), (adam_wall, adam_cpu) = proj["seconds"]["exact"], proj["seconds"]["adam"]
+        old_wall, old_cpu = proj["seconds"]["unmemoised"]
         print(f"{task} {name}, projection: exact {now_wall * 1000:.2f} ms wall ({now_cpu * 1000:.2f} CPU, "
               f"{proj['pieces']} pieces) vs the previous Adam {adam_wall * 1000:.2f} ms ({adam_cpu * 1000:.2f} CPU), "
               f"×{adam_cpu / now_cpu:.2f} CPU, same run | loss exact {proj['loss']['exact']:.9f}, "
-              f"Adam {proj['loss']['adam']:.9f} (exact − Adam {proj['loss']['exact'] - proj['loss']['adam']:.1e})",
-              flush=True)
+              f"Adam {proj['loss']['adam']:.9f} (exact − Adam {proj['loss']['exact'] - proj['loss']['adam']:.1e}) | "
+              f"without its memo {old_wall * 1000:.2f} ms wall ({old_cpu * 1000:.2f} CPU), ×{old_cpu / now_cpu:.2f} "
+              f"CPU, results {'bit-identical' if proj['memo_identical'] else 'DIFFER'}", flush=True)
         if against is not None:
             other = time_update(resolve_config(task, against, list(overrides)), setup, batch, theta, repeats)
             r[against] = other
