@@ -182,3 +182,29 @@ def test_rollout_is_reproducible_with_the_same_seed():
     b = rollout(env, pol, 50, np.random.default_rng(5))
     np.testing.assert_array_equal(a.states, b.states)
     np.testing.assert_array_equal(a.rewards, b.rewards)
+
+
+# θ after each of four DPO updates (seed 0, 60 episodes a batch), as computed at main 495e5c5 (and adf3393)
+# before the sorted-counts window, the projection's memo, its clip and its root function's floats: those
+# change no bit. A deliberate change of the update's arithmetic updates these with its reason.
+THETA_495E5C5 = [
+    ["0x1.5d49831190efdp+0", "0x1.72b5f0bf02acap-1", "0x1.13edc295ec38bp+0", "0x1.22b95e346aa78p+0"],
+    ["0x1.c3f9b27ebdc26p+0", "0x1.6bb9d1f6c0634p-2", "0x1.3429bd0527334p+0", "0x1.3eeab2e4a32e9p+0"],
+    ["0x1.1a71b55bdee05p+1", "-0x1.812f2a83f3770p-3", "0x1.8fe584855c000p+0", "0x1.30dc8282821b0p+0"],
+    ["0x1.3339a0bbb40a2p+1", "-0x1.5d4a8984c2740p-2", "0x1.8516a66c2291fp+0", "0x1.6bb65646b834ap+0"],
+]
+
+
+def test_minigolf_updates_are_bit_identical_to_495e5c5():
+    from dpo_ros.experiments.agents import DPOAgent
+    from dpo_ros.experiments.config import resolve_config
+    from dpo_ros.experiments.runner import seed_streams
+    from dpo_ros.experiments.setups import task_setup
+
+    config = resolve_config("minigolf", "dpo", ["batch.episodes=60"])
+    setup = task_setup(config, 0)
+    agent = DPOAgent(config, setup)
+    env_rng, algo_rng = seed_streams(0)
+    for expected in THETA_495E5C5:
+        agent.learn(setup.collect(agent.behaviour(algo_rng, setup.episodes), env_rng))
+        assert [float(v).hex() for v in np.ravel(agent.theta)] == expected

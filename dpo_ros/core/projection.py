@@ -99,7 +99,7 @@ class ProjectionResult:
 def clipped_loss(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, delta: np.ndarray, lam: float,
                  action_low=-np.inf, action_high=np.inf) -> tuple[float, float]:
     """(RMSE(clip(Φ(W + Δ)) − Y) + λ‖Δ‖, the RMSE): the projection's objective."""
-    residual = np.clip(features @ (weights + delta), action_low, action_high) - targets
+    residual = _clip(features @ (weights + delta), action_low, action_high) - targets
     rmse = float(np.sqrt(np.sum(residual * residual) / len(features)))
     return rmse + lam * float(np.sqrt(np.sum(delta * delta))), rmse
 
@@ -183,7 +183,7 @@ def _descend(features, targets, weights, residual, delta, value, lam, action_low
         # loss non-convex: a neighbouring piece, one output nearer its bound toggled, can hold a lower one.
         better, mask = None, free.tobytes()
         current = lambda: memo(("statistics", mask), lambda: Piece.of(features, residual, free))
-        squared_error = (np.clip(raw, action_low, action_high) - targets) ** 2
+        squared_error = (_clip(raw, action_low, action_high) - targets) ** 2
         for entry in _nearest_bound(raw, action_low, action_high):
             sample, output = np.unravel_index(entry, raw.shape)
             now_free = not free[sample, output]
@@ -215,4 +215,10 @@ def _nearest_bound(raw, action_low, action_high) -> np.ndarray:
 
 def _clipped_error(raw, free, targets, action_low, action_high) -> float:
     """Squared error of the outputs outside ``free``, at their clipped values."""
-    return float(np.sum(np.where(free, 0.0, np.clip(raw, action_low, action_high) - targets) ** 2))
+    return float(np.sum(np.where(free, 0.0, _clip(raw, action_low, action_high) - targets) ** 2))
+
+
+def _clip(values, low, high):
+    """np.clip's definition, minimum(maximum(values, low), high), without its wrapper's cost (≈ 10 µs a
+    call, ~30 calls an update)."""
+    return np.minimum(np.maximum(values, low), high)

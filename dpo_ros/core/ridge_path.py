@@ -23,6 +23,7 @@ product and eigh ~0.1 ms).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,9 +98,12 @@ def minimise(piece: Piece, constant: float, lam: float, n: int, least_error=None
     inverse_s = 1.0 / s
 
     def h(mu: float) -> float:
+        # numpy for the vectors, then floats: the same IEEE double operations as numpy's scalars (sqrt
+        # correctly rounded in both), without their overhead in the root search's ~16 calls a piece.
         step = g / (s + mu)
         squares = step * step
-        return mu * np.sqrt(squares.sum()) - lam * np.sqrt(n * (q_least + mu * mu * (squares @ inverse_s)))
+        norm, weighted = float(squares.sum()), float(squares @ inverse_s)
+        return mu * math.sqrt(norm) - lam * math.sqrt(n * (q_least + mu * mu * weighted))
 
     return delta(_ridge_root(h, float(s.max())))
 

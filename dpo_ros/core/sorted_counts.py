@@ -28,6 +28,7 @@ from .pairs import merge_counts, ranges, unique_keys
 # Multiple of the unit roundoff bounding how far the smallest state that passes a threshold lies from
 # threshold − Δ (a few roundings each of the edge's position, of the subtraction and of s + Δ; 64 for margin).
 WINDOW_ROUNDING = 64.0
+_EPS, _TINY = np.finfo(float).eps, np.finfo(float).tiny
 
 
 def applies(batch: Batch, task: TaskModel) -> bool:
@@ -81,8 +82,8 @@ def _window(states: np.ndarray, lo: np.ndarray, hi: np.ndarray, below: np.ndarra
     so the whole array is sorted: a position found in it, clipped to the query's block, is the one a
     search of the block alone finds (every state before the block is at most its first, every state
     after it at least its last). One search for all queries."""
-    return (np.clip(np.searchsorted(states, below, side="left"), lo, hi),
-            np.clip(np.searchsorted(states, above, side="right"), lo, hi))
+    return (np.minimum(np.maximum(np.searchsorted(states, below, side="left"), lo), hi),
+            np.minimum(np.maximum(np.searchsorted(states, above, side="right"), lo), hi))
 
 
 def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_grid_cell: bool = False):
@@ -104,9 +105,8 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
         """First position of q's cell where s + Δ_q passes ``threshold`` (known within ``slack``), by the
         exact ``predicate``: a window of the states around threshold − Δ_q, bisected (usually 0–1 rounds)."""
         guess = threshold - delta[q]
-        slack = WINDOW_ROUNDING * np.finfo(float).eps * (slack + np.abs(threshold) + np.abs(delta[q]) + np.abs(guess))
-        left, right = _window(states, lo[q], hi[q], guess - slack - np.finfo(float).tiny,
-                              guess + slack + np.finfo(float).tiny)
+        slack = WINDOW_ROUNDING * _EPS * (slack + np.abs(threshold) + np.abs(delta[q]) + np.abs(guess))
+        left, right = _window(states, lo[q], hi[q], guess - slack - _TINY, guess + slack + _TINY)
         return first_true(left, right, predicate)
 
     # Run boundaries of each action: a bin edge wherever the coordinate steps up, and both sides of each break.
