@@ -82,8 +82,13 @@ def _window(states: np.ndarray, lo: np.ndarray, hi: np.ndarray, below: np.ndarra
     so the whole array is sorted: a position found in it, clipped to the query's block, is the one a
     search of the block alone finds (every state before the block is at most its first, every state
     after it at least its last). One search for all queries."""
-    return (np.minimum(np.maximum(np.searchsorted(states, below, side="left"), lo), hi),
-            np.minimum(np.maximum(np.searchsorted(states, above, side="right"), lo), hi))
+    # The queries in increasing order: numpy's search narrows each from the previous one (≈ 5× faster on
+    # a Minigolf batch of θ₀ than the queries in action order); the positions do not depend on the order.
+    order = np.argsort(below)
+    left, right = np.empty_like(lo), np.empty_like(lo)
+    left[order] = np.searchsorted(states, below[order], side="left")
+    right[order] = np.searchsorted(states, above[order], side="right")
+    return np.minimum(np.maximum(left, lo), hi), np.minimum(np.maximum(right, lo), hi)
 
 
 def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_grid_cell: bool = False):
@@ -101,13 +106,12 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
     def coord(p, q):
         return grid.coords(successor(p, q)[:, None])[:, 0]
 
-    def first_past(q, threshold, slack, predicate):
-        """First position of q's cell where s + Δ_q passes ``threshold`` (known within ``slack``), by the
-        exact ``predicate``: a window of the states around threshold − Δ_q, bisected (usually 0–1 rounds)."""
+    def near(q, threshold, slack):
+        """The window of q's cell where s + Δ_q passes ``threshold`` (known within ``slack``): the states
+        within a few roundings of threshold − Δ_q, for an exact predicate to bisect (usually 0–1 rounds)."""
         guess = threshold - delta[q]
         slack = WINDOW_ROUNDING * _EPS * (slack + np.abs(threshold) + np.abs(delta[q]) + np.abs(guess))
-        left, right = _window(states, lo[q], hi[q], guess - slack - _TINY, guess + slack + _TINY)
-        return first_true(left, right, predicate)
+        return _window(states, lo[q], hi[q], guess - slack - _TINY, guess + slack + _TINY)
 
     # Run boundaries of each action: a bin edge wherever the coordinate steps up, and both sides of each break.
     actions = np.argsort(cell, kind="stable")  # grouped by cell
@@ -116,14 +120,15 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
     q_edge = np.repeat(actions, steps)
     edge = np.repeat(first_coord, steps) + ranges(steps) + 1
     edge_value = grid.low[0] + edge * ((grid.high[0] - grid.low[0]) / grid.bins[0])  # within rounding of the edge
-    cuts = [lo[actions], hi[actions], first_past(q_edge, edge_value, abs(grid.low[0]) + abs(grid.high[0]),
-                               lambda p, k: coord(p, q_edge[k]) >= edge[k])]
+    cuts = [lo[actions], hi[actions], first_true(*near(q_edge, edge_value, abs(grid.low[0]) + abs(grid.high[0])),
+                                                 lambda p, k: coord(p, q_edge[k]) >= edge[k])]
     owners = [actions, actions, q_edge]
     for t in task.next_state_breaks or ():
+        window = near(actions, np.full(n, float(t)), 0.0)  # one window for both sides of the break
         for strictly in (False, True):
             past = (lambda p, k: successor(p, actions[k]) > t) if strictly else \
                 (lambda p, k: successor(p, actions[k]) >= t)
-            cuts.append(first_past(actions, np.full(n, float(t)), 0.0, past))
+            cuts.append(first_true(*window, past))
             owners.append(actions)
     q, start, length = runs_between(owners, cuts, n)
     ends = (start, start + length - 1)
