@@ -339,9 +339,13 @@ def _problem(seed, n, m, d, clip_share):
     return phi, targets, w0
 
 
+# (seed, n, m, d, clip_share, lam) of a _problem and its λ
+GENERATED_PROBLEMS = given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.integers(1, 4), st.integers(1, 2),
+                           st.floats(0.0, 1.0), st.sampled_from([0.0, 1e-4, 1e-2, 0.1]))
+
+
 @settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.integers(1, 4), st.integers(1, 2),
-       st.floats(0.0, 1.0), st.sampled_from([0.0, 1e-4, 1e-2, 0.1]))
+@GENERATED_PROBLEMS
 def test_projection_never_worse_than_staying_and_reports_its_loss(seed, n, m, d, clip_share, lam):
     phi, targets, w0 = _problem(seed, n, m, d, clip_share)
     res = project(phi, targets, w0, lam, -1.0, 1.0)
@@ -399,8 +403,7 @@ def test_projection_is_no_worse_than_adam_on_recorded_batches():
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.integers(1, 4), st.integers(1, 2),
-       st.floats(0.0, 1.0), st.sampled_from([0.0, 1e-4, 1e-2, 0.1]))
+@GENERATED_PROBLEMS
 def test_memoised_projection_is_bit_identical_to_recomputing_every_solve(seed, n, m, d, clip_share, lam):
     # The two descents share solves, neighbours and losses through the memo; a key that missed an input
     # (the constant, the toggled entry, the free set) would hand one piece another's answer.
