@@ -6,6 +6,7 @@ from hypothesis import strategies as st
 
 from dpo_ros.core import LinearPolicy, RBFPolicy
 from dpo_ros.core.adam_projection import project_adam
+from dpo_ros.bench.projection_baseline import unmemoised_project
 from dpo_ros.core.projection import clipped_loss, nearest_optimal_targets, project, shifted_targets
 
 
@@ -338,9 +339,13 @@ def _problem(seed, n, m, d, clip_share):
     return phi, targets, w0
 
 
+# (seed, n, m, d, clip_share, lam) of a _problem and its λ
+GENERATED_PROBLEMS = given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.integers(1, 4), st.integers(1, 2),
+                           st.floats(0.0, 1.0), st.sampled_from([0.0, 1e-4, 1e-2, 0.1]))
+
+
 @settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.integers(1, 4), st.integers(1, 2),
-       st.floats(0.0, 1.0), st.sampled_from([0.0, 1e-4, 1e-2, 0.1]))
+@GENERATED_PROBLEMS
 def test_projection_never_worse_than_staying_and_reports_its_loss(seed, n, m, d, clip_share, lam):
     phi, targets, w0 = _problem(seed, n, m, d, clip_share)
     res = project(phi, targets, w0, lam, -1.0, 1.0)
@@ -395,3 +400,16 @@ def test_projection_is_no_worse_than_adam_on_recorded_batches():
         for batch, theta in batches.values():
             r = compare(config, setup, batch, theta, repeats=1)
             assert r["loss"]["exact"] <= r["loss"]["adam"] + 1e-12, (task, r)
+
+
+@settings(max_examples=60, deadline=None)
+@GENERATED_PROBLEMS
+def test_memoised_projection_is_bit_identical_to_recomputing_every_solve(seed, n, m, d, clip_share, lam):
+    # The two descents share solves, neighbours and losses through the memo; a key that missed an input
+    # (the constant, the toggled entry, the free set) would hand one piece another's answer.
+    phi, targets, w0 = _problem(seed, n, m, d, clip_share)
+    remembered = project(phi, targets, w0, lam, -1.0, 1.0)
+    recomputed = unmemoised_project(features=phi, targets=targets, weights=w0, lam=lam, action_low=-1.0,
+                                    action_high=1.0)
+    for field in ("weights", "rmse_before", "rmse_after", "loss_after", "step_norm", "pieces"):
+        np.testing.assert_array_equal(getattr(remembered, field), getattr(recomputed, field), err_msg=field)

@@ -28,6 +28,7 @@ from .pairs import merge_counts, ranges, unique_keys
 # Multiple of the unit roundoff bounding how far the smallest state that passes a threshold lies from
 # threshold − Δ (a few roundings each of the edge's position, of the subtraction and of s + Δ; 64 for margin).
 WINDOW_ROUNDING = 64.0
+_EPS, _TINY = np.finfo(float).eps, np.finfo(float).tiny
 
 
 def applies(batch: Batch, task: TaskModel) -> bool:
@@ -75,16 +76,19 @@ def runs_between(owners: list, cuts: list, n: int) -> tuple[np.ndarray, np.ndarr
 
 
 def _window(states: np.ndarray, lo: np.ndarray, hi: np.ndarray, below: np.ndarray, above: np.ndarray):
-    """Per query q, the positions [left, right) of [lo[q], hi[q]) — a block of ``states`` sorted in
-    itself — holding the states in [below[q], above[q]]: one binary search per run of queries on the same
-    block, so queries grouped by block take one per block."""
+    """Per query q, the positions [left, right) of [lo[q], hi[q]) holding the states in [below[q], above[q]].
+
+    ``states`` is sorted by cell, then value, and a one-dimensional grid's cell is monotone in the value,
+    so the whole array is sorted: a position found in it, clipped to the query's block, is the one a
+    search of the block alone finds (every state before the block is at most its first, every state
+    after it at least its last). One search for all queries."""
+    # The queries in increasing order: numpy's search narrows each from the previous one (≈ 5× faster on
+    # a Minigolf batch of θ₀ than the queries in action order); the positions do not depend on the order.
+    order = np.argsort(below)
     left, right = np.empty_like(lo), np.empty_like(lo)
-    runs = np.flatnonzero(np.diff(lo, prepend=-1))
-    for first, last in zip(runs, np.append(runs[1:], len(lo))):
-        start, block = lo[first], states[lo[first]:hi[first]]
-        left[first:last] = start + np.searchsorted(block, below[first:last], side="left")
-        right[first:last] = start + np.searchsorted(block, above[first:last], side="right")
-    return left, right
+    left[order] = np.searchsorted(states, below[order], side="left")
+    right[order] = np.searchsorted(states, above[order], side="right")
+    return np.minimum(np.maximum(left, lo), hi), np.minimum(np.maximum(right, lo), hi)
 
 
 def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_grid_cell: bool = False):
@@ -102,30 +106,29 @@ def sorted_successor_counts(batch: Batch, grid: StateGrid, task: TaskModel, by_g
     def coord(p, q):
         return grid.coords(successor(p, q)[:, None])[:, 0]
 
-    def first_past(q, threshold, slack, predicate):
-        """First position of q's cell where s + Δ_q passes ``threshold`` (known within ``slack``), by the
-        exact ``predicate``: a window of the states around threshold − Δ_q, bisected (usually 0–1 rounds)."""
+    def near(q, threshold, slack):
+        """The window of q's cell where s + Δ_q passes ``threshold`` (known within ``slack``): the states
+        within a few roundings of threshold − Δ_q, for an exact predicate to bisect (usually 0–1 rounds)."""
         guess = threshold - delta[q]
-        slack = WINDOW_ROUNDING * np.finfo(float).eps * (slack + np.abs(threshold) + np.abs(delta[q]) + np.abs(guess))
-        left, right = _window(states, lo[q], hi[q], guess - slack - np.finfo(float).tiny,
-                              guess + slack + np.finfo(float).tiny)
-        return first_true(left, right, predicate)
+        slack = WINDOW_ROUNDING * _EPS * (slack + np.abs(threshold) + np.abs(delta[q]) + np.abs(guess))
+        return _window(states, lo[q], hi[q], guess - slack - _TINY, guess + slack + _TINY)
 
     # Run boundaries of each action: a bin edge wherever the coordinate steps up, and both sides of each break.
-    actions = np.argsort(cell, kind="stable")  # grouped by cell, as _window wants its queries
+    actions = np.argsort(cell, kind="stable")  # grouped by cell
     first_coord, last_coord = coord(lo[actions], actions), coord(hi[actions] - 1, actions)
     steps = last_coord - first_coord
     q_edge = np.repeat(actions, steps)
     edge = np.repeat(first_coord, steps) + ranges(steps) + 1
     edge_value = grid.low[0] + edge * ((grid.high[0] - grid.low[0]) / grid.bins[0])  # within rounding of the edge
-    cuts = [lo[actions], hi[actions], first_past(q_edge, edge_value, abs(grid.low[0]) + abs(grid.high[0]),
-                               lambda p, k: coord(p, q_edge[k]) >= edge[k])]
+    cuts = [lo[actions], hi[actions], first_true(*near(q_edge, edge_value, abs(grid.low[0]) + abs(grid.high[0])),
+                                                 lambda p, k: coord(p, q_edge[k]) >= edge[k])]
     owners = [actions, actions, q_edge]
     for t in task.next_state_breaks or ():
+        window = near(actions, np.full(n, float(t)), 0.0)  # one window for both sides of the break
         for strictly in (False, True):
             past = (lambda p, k: successor(p, actions[k]) > t) if strictly else \
                 (lambda p, k: successor(p, actions[k]) >= t)
-            cuts.append(first_past(actions, np.full(n, float(t)), 0.0, past))
+            cuts.append(first_true(*window, past))
             owners.append(actions)
     q, start, length = runs_between(owners, cuts, n)
     ends = (start, start + length - 1)
