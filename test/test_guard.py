@@ -217,6 +217,18 @@ def test_a_change_of_conditions_restarts_the_incumbents_evidence():
         assert guard.evidence.means == ([-1.0] if changed else [0.0] * 3 + [-1.0])
 
 
+def test_a_low_batch_that_happens_to_spread_little_is_no_change_of_conditions():
+    # Offset 0, seed 9 (commit 8a78f84): θ0's batch 4.03 fell "4.7 SE" below its earlier 4.48 because that batch's
+    # own 10 returns spread little; its evidence restarted and a walk's θ was confirmed against the lowered bar.
+    # Here: 0.55 below, spread 0.15 (own SE 0.05): 4.4 SE on its own spread, 2.4 SE on the incumbent's typical
+    # one (0.2) — no change; the same batch 1.0 below is one (4.3 SE).
+    for drop, changed in ((0.55, False), (1.0, True)):
+        guard, theta0 = started(GuardConfig(promote_z=10.0))
+        verdict = guard.observe(theta0, batch(-drop, spread=0.15))
+        assert ("conditions changed" in verdict.reason) is changed
+        assert len(guard.evidence) == (1 if changed else 4)
+
+
 def test_evidence_counts_only_for_the_theta_that_ran_the_batch():
     guard, theta0 = started()
     candidate = np.array([0.5])

@@ -33,7 +33,9 @@ out counts for nobody.
   is left be) and back to one after a promotion or a change of conditions.
   Its batches add to its evidence; where its newest batch falls below its
   earlier ones by ``change_z`` standard errors the world changed (a fault
-  appeared), and only the newest counts.
+  appeared), and only the newest counts. The newest batch's standard error
+  is taken as at least the incumbent's batches' typical one (their mean
+  squared SE): its own, from 10 returns, is too noisy to carry a 4-SE test.
 - Excitation (excitation.py) runs its rounds beside the guard: the guard
   sees none of a round's batches, and ``level`` (the incumbent's mean) is
   the bar a starved batch must be within the excitation budget of for a
@@ -188,7 +190,9 @@ class Guard:
         if len(ev) >= 1:
             before = ev
             diff = mean - before.mean
-            se = math.sqrt(variance + before.variance)
+            # The new batch's spread is never taken below the incumbent's typical one: a batch's variance from its
+            # 10 returns is itself noisy, and a low batch that happened to spread little looked like a change.
+            se = math.sqrt(max(variance, float(np.mean(before.variances))) + before.variance)
             if diff < -cfg.change_z * se:
                 self.evidence = Evidence()
                 self.failures, self.hold = 0, 0
