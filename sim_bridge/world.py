@@ -40,7 +40,6 @@ differ by up to 1.3 rad/s).
 """
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -48,6 +47,8 @@ from typing import Mapping, Sequence
 
 import mujoco
 import numpy as np
+
+from .world_checks import check_finite, check_schedule, config_from_dict, control_period_ns, model_timestep
 
 MODEL_PATH = Path(__file__).with_name("models") / "point_robot.xml"
 
@@ -92,21 +93,9 @@ class WorldConfig:
     fault_from_step: int = 0  # the offset applies from this control step on (counted since construction)
 
     def __post_init__(self) -> None:
-        integral = isinstance(self.frame_skip, (int, np.integer))
-        if not integral or isinstance(self.frame_skip, bool):
-            raise ValueError(f"frame_skip must be an integer, got {self.frame_skip!r}")
-        if self.frame_skip < 1:
-            raise ValueError(f"frame_skip must be >= 1, got {self.frame_skip}")
-        if not isinstance(self.fault_from_step, (int, np.integer)) or isinstance(self.fault_from_step, bool) \
-                or self.fault_from_step < 0:
-            raise ValueError(f"fault_from_step must be an integer >= 0, got {self.fault_from_step!r}")
-        numbers = ("goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
-                   "compass_offset_deg")
-        for name in numbers:
-            value = getattr(self, name)
-            number = isinstance(value, (int, float, np.integer, np.floating))
-            if not number or not math.isfinite(value):
-                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        check_schedule(self.frame_skip, self.fault_from_step)
+        check_finite(self, ("goal_radius", "goal_bonus", "placement_extent", "goal_min_distance",
+                            "compass_offset_deg"))
         if self.goal_radius <= 0 or self.placement_extent <= 0:
             raise ValueError("goal_radius and placement_extent must be positive")
         # > goal_radius: a new goal is never reached before the robot moves, so
@@ -121,25 +110,21 @@ class WorldConfig:
 
     @classmethod
     def from_dict(cls, values: Mapping[str, object]) -> "WorldConfig":
-        unknown = set(values) - set(WORLD_KEYS)
-        if unknown:
-            raise ValueError(f"unknown WorldConfig keys: {sorted(unknown)}")
-        return cls(**values)
+        return config_from_dict(cls, values)
 
     @property
     def control_period_ns(self) -> int:
         """One control step: frame_skip physics steps of the model's own timestep."""
-        return int(round(physics_timestep() * self.frame_skip * 1e9))
+        return control_period_ns(MODEL_PATH, self.frame_skip)
 
 
 # The world's constants, in declaration order: what a node or a task config may set.
 WORLD_KEYS = tuple(f.name for f in fields(WorldConfig))
 
 
-@functools.cache
 def physics_timestep() -> float:
     """The physics step of models/point_robot.xml in seconds (its <option timestep>)."""
-    return float(mujoco.MjModel.from_xml_path(str(MODEL_PATH)).opt.timestep)
+    return model_timestep(MODEL_PATH)
 
 
 def observation_from_sensors(readings: Mapping[str, object]) -> np.ndarray:

@@ -36,16 +36,18 @@ def minigolf_optimal_return(env: Minigolf) -> float:
 
 
 def robot_policy_returns(theta: np.ndarray, world_config: dict, seed: int, episodes: int, steps: int,
-                         continuous: bool = False) -> np.ndarray:
+                         continuous: bool = False, world_class=None) -> np.ndarray:
     """Undiscounted return of clip(θ s) in each ``steps``-long episode of World(seed)'s reset sequence.
 
     ``continuous``: one reset, then ``episodes`` back-to-back segments, as the
     learner sees them in continuous mode. A moving robot scores higher than one
-    starting at rest, so the two modes need their own references.
+    starting at rest, so the two modes need their own references. ``world_class``:
+    the simulated robot (default the point robot's ``sim_bridge.world.World``).
     """
-    from sim_bridge.world import World
+    if world_class is None:
+        from sim_bridge.world import World as world_class
 
-    world = World(world_config, seed=seed)
+    world = world_class(world_config, seed=seed)
     totals = np.zeros(episodes)
     obs = world.reset()
     for episode in range(episodes):
@@ -58,9 +60,9 @@ def robot_policy_returns(theta: np.ndarray, world_config: dict, seed: int, episo
 
 
 def robot_policy_return(theta: np.ndarray, world_config: dict, seed: int, episodes: int, steps: int,
-                        continuous: bool = False) -> float:
+                        continuous: bool = False, world_class=None) -> float:
     """Mean of ``robot_policy_returns``."""
-    return float(robot_policy_returns(theta, world_config, seed, episodes, steps, continuous).mean())
+    return float(robot_policy_returns(theta, world_config, seed, episodes, steps, continuous, world_class).mean())
 
 
 def compass_corrected_theta(theta: np.ndarray, offset_deg: float) -> np.ndarray:
@@ -96,12 +98,15 @@ def linear_policy_return(env, policy, theta: np.ndarray, episodes: int, seed: in
     return float(total.mean()), float(total.std(ddof=1) / np.sqrt(episodes))
 
 
+def discrete_lqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray, gamma: float = 1.0) -> np.ndarray:
+    """Stationary (discounted) LQR gain K, u = K s, of s' = A s + B u with stage cost sᵀQs + uᵀRu."""
+    p = solve_discrete_are(np.sqrt(gamma) * a, np.sqrt(gamma) * b, q, r)
+    return -gamma * np.linalg.solve(r + gamma * b.T @ p @ b, b.T @ p @ a)
+
+
 def lqr_gain(env: DoubleIntegrator) -> np.ndarray:
     """Stationary discounted LQR gain K (a = K s) of the unclipped system, from the Riccati equation."""
-    g, a, b = env.gamma, env.a_matrix, env.b_matrix
-    r = np.array([[env.config.r]])
-    p = solve_discrete_are(np.sqrt(g) * a, np.sqrt(g) * b, np.diag(env.q_diag), r)
-    return -g * np.linalg.solve(r + g * b.T @ p @ b, b.T @ p @ a)
+    return discrete_lqr(env.a_matrix, env.b_matrix, np.diag(env.q_diag), np.array([[env.config.r]]), env.gamma)
 
 
 TEST_EPISODES, TEST_SEED = 400_000, 3  # the best linear policy's test episodes: final policies are scored on them too

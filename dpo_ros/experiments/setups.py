@@ -12,10 +12,12 @@ from ..config_files import config_dir
 from ..core import DPO, DPOConfig, LinearPolicy, RBFPolicy, StateGrid, TaskModel, TransitionModelConfig
 from ..tasks.double_integrator import DoubleIntegrator, DoubleIntegratorConfig
 from ..tasks.minigolf import Minigolf, MinigolfConfig
+from ..tasks.cartpole import CartPoleAdaptation
 from ..tasks.robot import RobotAdaptation
 from ..tasks.rollout import Rollout, rollout
 
 FACTORY_POLICY_FILE = "robot_factory_policy.yaml"
+CARTPOLE_FACTORY_POLICY_FILE = "cartpole_factory_policy.yaml"
 
 
 @dataclass
@@ -50,27 +52,74 @@ def double_integrator_setup(config: dict, seed: int) -> TaskSetup:
                      returns=lambda ro: ro.discounted_returns(env.gamma))
 
 
-def load_factory_theta() -> np.ndarray:
-    with open(config_dir() / FACTORY_POLICY_FILE) as fh:
+@dataclass(frozen=True)
+class SimulatedRobot:
+    """What a simulated robot's task needs besides its config: its task class, its world and its fault."""
+
+    task: Callable[..., Any]  # (env section, seed, episodes, steps, mode) -> a world_task.WorldTask
+    world: Callable[..., Any]  # (world settings, seed) -> a world with reset and step
+    fault_key: str  # the env key of the fault's size
+    healthy: float  # that key's value without the fault
+    factory_file: str  # the shipped θ0 under config/
+    reward_model: Optional[Callable[[dict], Callable]] = None  # env section -> reward_fn(s, a, s') (dpo.rewards: model)
+
+
+def cartpole_reward_model(env: dict) -> Callable:
+    """The cart-pole world's own reward as a function of the fictitious next state (it depends on nothing else)."""
+    from sim_bridge.cartpole_world import CartPoleConfig, balance_reward
+
+    defaults = CartPoleConfig()
+    scales = (env.get("position_scale", defaults.position_scale), env.get("angle_scale", defaults.angle_scale))
+    return lambda states, actions, next_states: balance_reward(next_states, *scales)
+
+
+def _robots() -> dict[str, SimulatedRobot]:
+    from sim_bridge.cartpole_world import CartPoleWorld
+    from sim_bridge.world import World
+
+    return {"robot-adaptation": SimulatedRobot(RobotAdaptation, World, "compass_offset_deg", 0.0, FACTORY_POLICY_FILE),
+            "cartpole-adaptation": SimulatedRobot(CartPoleAdaptation, CartPoleWorld, "motor_efficiency", 1.0,
+                                                  CARTPOLE_FACTORY_POLICY_FILE, cartpole_reward_model)}
+
+
+def simulated_robot(task: str) -> SimulatedRobot:
+    robots = _robots()
+    if task not in robots:
+        raise ValueError(f"{task!r} is no simulated-robot task; those are {', '.join(robots)}")
+    return robots[task]
+
+
+def load_factory_theta(file: str = FACTORY_POLICY_FILE) -> np.ndarray:
+    with open(config_dir() / file) as fh:
         return np.asarray(yaml.safe_load(fh)["theta"], float)
 
 
-def robot_theta0(value) -> np.ndarray:
-    return load_factory_theta() if value == "factory" else np.asarray(value, float)
+def robot_theta0(value, file: str = FACTORY_POLICY_FILE) -> np.ndarray:
+    return load_factory_theta(file) if value == "factory" else np.asarray(value, float)
 
 
 def robot_setup(config: dict, seed: int) -> TaskSetup:
+    robot = simulated_robot(config["task"])
     b = config["batch"]
-    env = RobotAdaptation(config["env"], seed, b["episodes"], b["steps"], b["mode"])
+    env = robot.task(config["env"], seed, b["episodes"], b["steps"], b["mode"])
     policy = LinearPolicy(env.state_dim, env.action_low, env.action_high)
-    theta0 = robot_theta0(config["policy"]["theta0"])
-    rewards = config["dpo"].get("rewards", "cell")
-    if rewards not in ("cell", "own"):
-        raise ValueError(f"dpo.rewards must be cell or own, got {rewards!r}")
+    theta0 = robot_theta0(config["policy"]["theta0"], robot.factory_file)
     return TaskSetup(env=env, policy=policy, theta0=policy.check_theta(theta0),
-                     task_model=TaskModel(own_rewards=rewards == "own"),
+                     task_model=robot_task_model(robot, config),
                      episodes=env.episodes_per_batch, collect=lambda behaviour, rng: env.collect(behaviour),
                      returns=env.segment_returns, references=partial(robot_references, config, seed, theta0))
+
+
+def robot_task_model(robot: SimulatedRobot, config: dict) -> TaskModel:
+    """What DPO knows of the robot's reward: nothing (``cell``: the cell's mean reward; ``own``: each sample's
+    own), or the world's reward function of the next state (``model``, robots that declare one)."""
+    rewards = config["dpo"].get("rewards", "cell")
+    if rewards == "model" and robot.reward_model is not None:
+        return TaskModel(reward_fn=robot.reward_model(config["env"]))
+    if rewards not in ("cell", "own"):
+        known = "cell, own or model" if robot.reward_model is not None else "cell or own"
+        raise ValueError(f"dpo.rewards must be {known} for {config['task']}, got {rewards!r}")
+    return TaskModel(own_rewards=rewards == "own")
 
 
 def robot_references(config: dict, seed: int, theta: np.ndarray) -> dict:
@@ -78,20 +127,21 @@ def robot_references(config: dict, seed: int, theta: np.ndarray) -> dict:
     the way the batches are (episodic, or one continuous stream), each with its standard error."""
     from .references import robot_policy_returns
 
+    robot = simulated_robot(config["task"])
     episodes, steps = config["reference"]["episodes"], config["batch"]["steps"]
     continuous = config["batch"]["mode"] == "continuous"
     world = {k: v for k, v in config["env"].items() if k != "fault_at_iteration"}  # each phase from the start
     refs = {}
-    for phase, offset in (("prefault", 0.0), ("postfault", world["compass_offset_deg"])):
-        returns = robot_policy_returns(theta, {**world, "compass_offset_deg": offset}, seed, episodes, steps,
-                                       continuous)
+    for phase, fault in (("prefault", robot.healthy), ("postfault", world[robot.fault_key])):
+        returns = robot_policy_returns(theta, {**world, robot.fault_key: fault}, seed, episodes, steps, continuous,
+                                       robot.world)
         refs[f"{phase}_return"] = float(returns.mean())
         refs[f"{phase}_se"] = float(returns.std(ddof=1) / np.sqrt(episodes)) if episodes > 1 else float("nan")
     return refs
 
 
 TASKS: dict[str, Callable[[dict, int], TaskSetup]] = {"minigolf": minigolf_setup, "double-integrator": double_integrator_setup,
-                                                      "robot-adaptation": robot_setup}
+                                                      "robot-adaptation": robot_setup, "cartpole-adaptation": robot_setup}
 
 
 def task_setup(config: dict, seed: int = 0) -> TaskSetup:

@@ -1,85 +1,16 @@
-"""Robot Adaptation (thesis §6.3): the MuJoCo point robot as a batch-collecting task.
-
-The world is a single simulation, so episodes run one after another. Episodic
-mode resets the world (its own seed sequence: new goal and yaw) before each of
-``episodes`` episodes of ``steps`` steps. Continuous mode never resets after
-the first batch: each batch is one uninterrupted stream of episodes × steps,
-what a deployed robot sees; its return is reported per ``steps``-long segment
-so both modes are on the same scale.
-"""
+"""Robot Adaptation (thesis §6.3): the MuJoCo point robot as a batch-collecting task (``world_task.WorldTask``)."""
 from __future__ import annotations
-
-from typing import Callable
-
-import numpy as np
 
 from sim_bridge.world import OBSERVATION_NAMES, World
 
-from .rollout import Rollout
+from .world_task import MODES, WorldTask, task_world, world_settings
 
-MODES = ("episodic", "continuous")
-
-
-def world_settings(env: dict, episodes: int, steps: int) -> dict:
-    """The task config's env section as World settings: ``fault_at_iteration`` K (the fault appears with
-    batch K, counted from 0) becomes the world's ``fault_from_step`` K · episodes · steps."""
-    world = {k: v for k, v in env.items() if k != "fault_at_iteration"}
-    iteration = env.get("fault_at_iteration", 0)
-    if not isinstance(iteration, int) or isinstance(iteration, bool) or iteration < 0:
-        raise ValueError(f"env.fault_at_iteration must be an integer >= 0, got {iteration!r}")
-    world["fault_from_step"] = iteration * episodes * steps
-    return world
+__all__ = ["MODES", "RobotAdaptation", "task_world", "world_settings"]
 
 
-def task_world(config: dict) -> dict:
-    """The World settings of a resolved robot-adaptation config (its env section and batch size)."""
-    return world_settings(config["env"], config["batch"]["episodes"], config["batch"]["steps"])
-
-
-class RobotAdaptation:
+class RobotAdaptation(WorldTask):
     state_dim = len(OBSERVATION_NAMES)
-    gamma = 1.0
 
     def __init__(self, world_config: dict, seed: int, episodes: int, steps: int, mode: str = "episodic") -> None:
-        if mode not in MODES:
-            raise ValueError(f"batch.mode must be one of {', '.join(MODES)}, got {mode!r}")
-        if episodes < 1 or steps < 1:
-            raise ValueError(f"batch.episodes and batch.steps must be >= 1, got {episodes}, {steps}")
-        self.world = World(world_settings(world_config, episodes, steps), seed=seed)
-        self.mode, self.steps, self.segments = mode, steps, episodes
-        self.action_low, self.action_high = -np.ones(2), np.ones(2)
-        self._obs = None
-
-    @property
-    def horizon(self) -> int:
-        """Length of one rollout episode (the whole stream in continuous mode)."""
-        return self.steps if self.mode == "episodic" else self.steps * self.segments
-
-    @property
-    def episodes_per_batch(self) -> int:
-        return self.segments if self.mode == "episodic" else 1
-
-    def collect(self, behaviour: Callable[[np.ndarray, np.ndarray], np.ndarray], rng=None) -> Rollout:
-        """One batch; ``behaviour(states (1, 9), episode ids (1,))``. The world's seed sequence is the only randomness."""
-        n, t_max = self.episodes_per_batch, self.horizon
-        states = np.zeros((n, t_max, self.state_dim))
-        next_states = np.zeros_like(states)
-        raw = np.zeros((n, t_max, 2))
-        rewards = np.zeros((n, t_max))
-        for e in range(n):
-            if self.mode == "episodic" or self._obs is None:
-                self._obs = self.world.reset()
-            episode = np.array([e])
-            for t in range(t_max):
-                states[e, t] = self._obs
-                raw[e, t] = behaviour(self._obs[None, :], episode)[0]
-                self._obs, rewards[e, t], _ = self.world.step(np.clip(raw[e, t], -1.0, 1.0))
-                next_states[e, t] = self._obs
-        shape = (n, t_max)
-        return Rollout(states=states, raw_actions=raw, actions=np.clip(raw, -1.0, 1.0), rewards=rewards,
-                       next_states=next_states, terminal=np.zeros(shape, bool), alive=np.ones(shape, bool),
-                       failed=np.zeros(n, bool))
-
-    def segment_returns(self, rollout: Rollout) -> np.ndarray:
-        """Undiscounted return of every ``steps``-long segment (= every episode in episodic mode)."""
-        return rollout.rewards.reshape(-1, self.steps).sum(axis=1)
+        world = World(world_settings(world_config, episodes, steps), seed=seed)
+        super().__init__(world, len(OBSERVATION_NAMES), 2, episodes, steps, mode)

@@ -1,0 +1,75 @@
+# Cart-pole adaptation: the LQR factory policy after the cart motor loses 40 % of its force (issue 23 §3).
+# Every key can be overridden with --set section.key=value.
+task: cartpole-adaptation
+interface: config/interfaces/cartpole.yaml  # the robot interface the ROS nodes read (offline runs do not need it)
+iterations: 100
+env:                      # sim_bridge.cartpole_world.CartPoleConfig
+  frame_skip: 10          # 10 × 2 ms physics steps per control step (50 Hz, the benchmark's 20 ms)
+  motor_efficiency: 0.6   # the fault: the cart motor delivers 60 % of its command
+  fault_at_iteration: 0   # ... from this batch on (0: from the first; K: a healthy robot for K batches)
+  start_position: 0.5     # perturbed starts: each reading uniform in ± these (m, m/s, rad, rad/s)
+  start_velocity: 0.5
+  start_angle: 0.15
+  start_angular_velocity: 0.5
+  push_period: 100        # a push on the pole every 100 control steps (2 s) since the reset ...
+  push_speed: 1.0         # ... changing its angular velocity by a draw uniform in ±1 rad/s
+  position_scale: 1.0     # reward −min(1, (x / 1 m)² + (φ / 0.2 rad)²) per step
+  angle_scale: 0.2
+policy:
+  theta0: factory         # config/cartpole_factory_policy.yaml, or a 1×4 list
+batch:
+  episodes: 10
+  steps: 200
+  mode: episodic          # episodic: reset before each episode; continuous: one stream, never reset
+grid:
+  bins: [5, 5, 5, 5]
+  low: null               # null: bounds from the first batch
+  high: null
+  sink: false
+dpo:
+  projection: adam
+  alpha: 0.005            # step size of the Adam projection
+  lam: 0.01               # the pull toward the old θ
+  model: delta
+  lipschitz: 0.0
+  a_matrix: null          # linear model: rows of A, or estimate (least squares on each batch)
+  horizon: 200            # γ = 1: finite-horizon planning over one episode
+  epsilon: 1.0e-7
+  tie_tolerance: 1.0e-6
+  projection_steps: 1000
+  projection_patience: 100
+  projection_targets: nearest
+  rewards: cell           # R(X, a_j): the mean reward of the cell, or own: sample j's reward
+  predict: true
+  max_step: 1.0           # largest |θ'_ij − θ_ij| of one update, the controller's max_theta_step
+guard:                    # dpo_ros/adaptation/guard.py
+  enabled: true
+  window: 3
+  long_window: 10
+  z: 2.0
+  rollback_z: 2.0
+  max_rollbacks: 2
+  hold_batches: 10
+  resume_z: 4.0
+  model_check: false
+excitation:               # dpo_ros/adaptation/excitation.py
+  enabled: true
+  min_level: 0.2
+  amplitude: 0.5
+  budget: 0.5
+  z: 2.0
+pgpe:
+  alpha: 1.0
+  sigma0: 0.5
+  rule: natural
+reference:
+  episodes: 100           # episodes for the pre-/post-fault returns of θ0, per seed
+report:
+  visitation_dims: [0, 2] # cart position, pole angle
+factory:                  # python -m dpo_ros.experiments factory --task cartpole-adaptation
+  q: [1.0, 0.1, 10.0, 0.1]  # LQR state weights (x, ẋ, φ, φ̇) ...
+  r: 30.0                 # ... and command weight: a gentle controller that never saturates from the starts
+  evaluation_episodes: 100
+algorithms:
+  dpo: {}
+  pgpe: {}
