@@ -65,6 +65,7 @@ class CartPoleConfig:
     start_angular_velocity: float = 0.5
     push_period: int = 100  # control steps between pushes (0: never)
     push_speed: float = 1.0
+    fall_angle: float = 0.8  # a pole leaning further (rad, ≈ 46°) is caught and stood up at a new start
     position_scale: float = 1.0
     angle_scale: float = 0.2
 
@@ -77,8 +78,8 @@ class CartPoleConfig:
         negative = [n for n in numbers if getattr(self, n) < 0]
         if negative:
             raise ValueError(f"{', '.join(negative)} must be >= 0")
-        if self.position_scale <= 0 or self.angle_scale <= 0:
-            raise ValueError("position_scale and angle_scale must be > 0")
+        if self.position_scale <= 0 or self.angle_scale <= 0 or self.fall_angle <= 0:
+            raise ValueError("position_scale, angle_scale and fall_angle must be > 0")
         if not isinstance(self.push_period, int) or isinstance(self.push_period, bool) or self.push_period < 0:
             raise ValueError(f"push_period must be an integer >= 0, got {self.push_period!r}")
 
@@ -134,6 +135,7 @@ class CartPoleWorld:
         self.motor_efficiency = config.motor_efficiency if config.fault_from_step == 0 else 1.0
         self._steps = 0  # control steps since construction: the fault schedule's clock
         self._steps_since_reset = 0
+        self.falls = 0  # poles caught since construction
 
     @property
     def motor_efficiency(self) -> float:
@@ -170,20 +172,24 @@ class CartPoleWorld:
         reset(seed=s)."""
         if seed is not None:
             self._rng = np.random.default_rng(seed)
+        self._perturbed_start()
+        return self.observation()
+
+    def _perturbed_start(self) -> None:
         c = self.config
         spread = np.array([c.start_position, c.start_velocity, c.start_angle, c.start_angular_velocity])
         self.set_state(self._rng.uniform(-spread, spread))
-        return self.observation()
 
     def step(self, action) -> tuple[np.ndarray, float, dict]:
         """Hold the command, clipped to [-1, 1], times the motor's efficiency, for frame_skip physics steps.
 
         Returns the observation, the reward and info: force (N, delivered), pushed (the push of this step in
-        rad/s, 0 without), clipped.
+        rad/s, 0 without), fell (the pole was caught: the observation is the new start), clipped.
         """
         if not self._ready:
             raise RuntimeError("call reset() before step()")
         command, clipped = _command(action)
+        force = command * self._efficiency * NEWTONS_PER_COMMAND
         self.data.ctrl[0] = command * self._efficiency  # the share of the command the motor delivers
         mujoco.mj_step(self.model, self.data, self.config.frame_skip)
         self._steps += 1
@@ -196,9 +202,15 @@ class CartPoleWorld:
             pushed = float(self._rng.uniform(-self.config.push_speed, self.config.push_speed))
             self.data.qvel[1] += pushed
             mujoco.mj_forward(self.model, self.data)
-        obs = self.observation()
-        info = {"force": float(self.data.ctrl[0] * NEWTONS_PER_COMMAND), "pushed": pushed, "clipped": clipped}
-        return obs, self.reward(obs), info
+        reached = self.observation()
+        reward = self.reward(reached)
+        fell = abs(reached[2]) > self.config.fall_angle
+        if fell:
+            self.falls += 1
+            self._perturbed_start()
+        info = {"force": force, "pushed": pushed, "fell": fell,
+                "clipped": clipped}
+        return self.observation(), reward, info
 
     def reward(self, obs: np.ndarray) -> float:
         return float(balance_reward(obs[None, :], self.config.position_scale, self.config.angle_scale)[0])

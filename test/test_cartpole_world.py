@@ -173,3 +173,14 @@ def test_bad_actions_are_refused(action):
 def test_step_before_reset_is_an_error():
     with pytest.raises(RuntimeError, match="reset"):
         CartPoleWorld().step([0.0])
+
+
+def test_a_falling_pole_is_caught_counted_and_stood_up_at_a_new_start():
+    world = CartPoleWorld({**QUIET, "fall_angle": 0.5}, seed=8)
+    world.set_state([0.0, 0.0, 0.45, 4.0])  # falling fast to +x: past 0.5 within the step
+    obs, reward, info = world.step([0.0])
+    assert info["fell"] and world.falls == 1 and reward == -1.0
+    start = CartPoleWorld({**QUIET, "fall_angle": 0.5}, seed=8).reset()  # the generator's first draw
+    np.testing.assert_array_equal(obs, start)
+    obs, _, info = world.step([0.0])
+    assert not info["fell"] and world.falls == 1

@@ -13,7 +13,8 @@ env:                      # sim_bridge.cartpole_world.CartPoleConfig
   start_angular_velocity: 0.5
   push_period: 100        # a push on the pole every 100 control steps (2 s) since the reset ...
   push_speed: 1.0         # ... changing its angular velocity by a draw uniform in ±1 rad/s
-  position_scale: 1.0     # reward −min(1, (x / 1 m)² + (φ / 0.2 rad)²) per step
+  fall_angle: 0.8         # a pole leaning further is caught and stood up at a new start (counted)
+  position_scale: 3.0     # reward −min(1, (x / 3 m)² + (φ / 0.2 rad)²) per step: mostly the pole, the rail a little
   angle_scale: 0.2
 policy:
   theta0: factory         # config/cartpole_factory_policy.yaml, or a 1×4 list
@@ -22,24 +23,34 @@ batch:
   steps: 200
   mode: episodic          # episodic: reset before each episode; continuous: one stream, never reset
 grid:
-  bins: [5, 5, 5, 5]
+  bins: [1, 1, 5, 5]      # the pole only: one bin on the cart (see docs/architecture.md, cart-pole)
   low: null               # null: bounds from the first batch
   high: null
   sink: false
 dpo:
-  projection: adam
-  alpha: 0.005            # step size of the Adam projection
+  # The cart-pole moves little per 20 ms step against its cells, and its samples' changes depend on their
+  # states as much as on their actions: the delta model (Δ of a sample applied anywhere in its cell) credits
+  # an action with its state's luck and every update weakened the gains (tuning seed 100). The linear model
+  # corrects each fictitious sample by A (s̃ − s); A is the factory derivation's (it is the physics, which
+  # the fault leaves alone: the fault is in B), not estimated, because closed-loop data of a linear policy
+  # cannot tell A from B (a = θ s). The reward is the world's own function of the next state.
+  projection: exact
+  alpha: 0.005            # step size of the Adam projection (projection: adam)
   lam: 0.01               # the pull toward the old θ
-  model: delta
+  model: linear
   lipschitz: 0.0
-  a_matrix: null          # linear model: rows of A, or estimate (least squares on each batch)
+  a_matrix:               # config/cartpole_factory_policy.yaml derivation.a (test_cartpole_task checks it)
+  - [1.0, 0.02, -0.000156, -1.0e-06]
+  - [0.0, 1.0, -0.01416, -0.000127]
+  - [0.0, 0.0, 1.003425, 0.020021]
+  - [0.0, 0.0, 0.31152, 1.002802]
   horizon: 200            # γ = 1: finite-horizon planning over one episode
   epsilon: 1.0e-7
   tie_tolerance: 1.0e-6
   projection_steps: 1000
   projection_patience: 100
-  projection_targets: nearest
-  rewards: cell           # R(X, a_j): the mean reward of the cell, or own: sample j's reward
+  projection_targets: shifted  # the cell's mean action moves to the δ-MDP's choice, the gains stay
+  rewards: model          # R(s̃′): sim_bridge.cartpole_world.balance_reward of the fictitious next state
   predict: true
   max_step: 1.0           # largest |θ'_ij − θ_ij| of one update, the controller's max_theta_step
 guard:                    # dpo_ros/adaptation/guard.py
