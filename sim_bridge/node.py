@@ -1,5 +1,9 @@
 """The ``sim_bridge`` node: the MuJoCo world on ROS 2 (sensors out, commands in, /clock, reset).
 
+One node for both simulated robots: what differs (world, fault, sensor messages, command, executed record) is
+their ``robot_io.RobotIO``; ``python -m sim_bridge.node`` runs the point robot, ``python -m
+sim_bridge.cartpole_node`` the cart-pole. The protocol below is the same for both.
+
 Modes. ``lockstep``: the world advances one control step only when the
 command for the current step arrives, so a run is bit-identical to the offline
 runner with the same seed; with ``episode_steps`` > 0 it holds after that many
@@ -18,8 +22,8 @@ A malformed command (NaN/Inf, a stamp off the step grid, another frame) or one
 from another node than ``controller_node`` is refused (``wire_guard``: counted
 per source, logged, on ``/diagnostics``) and changes nothing: the last valid
 command stays in force. Out-of-range controls are clipped to [−1, 1] and
-counted. The compass fault is the dynamic parameter ``compass_offset_deg``;
-every other parameter is read-only (``sim_parameters``). Holding in lockstep,
+counted. The fault is the dynamic parameter (the point robot's
+``compass_offset_deg``, the cart-pole's ``motor_efficiency``); every other parameter is read-only (``sim_parameters``). Holding in lockstep,
 the simulator says so on ``~/holding`` for the controller's watchdog.
 
 No silent stall: in lockstep, waiting longer than ``wait_timeout`` seconds
@@ -31,16 +35,16 @@ real-time factor, refused commands.
 from __future__ import annotations
 
 import time
+from typing import Optional
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TwistStamped, Vector3Stamped
+from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, MagneticField
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
@@ -50,11 +54,10 @@ from dpo_ros.nodes.latency import CommandLatency
 from dpo_ros.nodes.ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, STREAM_QOS,
                                       diagnostic_array, spin_main, stamp)
 from dpo_ros.nodes.publisher_identity import IdentifiedSubscription
-from dpo_ros.nodes.sim_parameters import FAULT, declare_sim_parameters, fault_problem
-from dpo_ros.nodes.wire import BASE_FRAME, decode_command, fill_command, step_to_time
+from dpo_ros.nodes.wire import BASE_FRAME, step_to_time
 from dpo_ros.nodes.wire_guard import FOREIGN, MALFORMED, Refusals
-from sim_bridge.messages import reward_message, sensor_messages
-from sim_bridge.world import WORLD_KEYS, World
+from sim_bridge.messages import reward_message
+from sim_bridge.robot_io import CARTPOLE, POINT_ROBOT, RobotIO
 
 STALLED_EXIT_CODE = 3
 HOLD_ANNOUNCE_S = 0.1  # lockstep: how often a hold is announced to the controller (its stale_timeout is 0.5 s)
@@ -62,27 +65,28 @@ REPUBLISH_S = 0.5  # lockstep: resend the step's observation when its command is
 
 
 class SimBridge(Node):
-    def __init__(self) -> None:
+    def __init__(self, robot: RobotIO = POINT_ROBOT) -> None:
         super().__init__("sim_bridge")
-        p = declare_sim_parameters(self)
+        self.robot = robot
+        p = robot.declare(self)
         self.mode, self.episode_steps = p["mode"], int(p["episode_steps"])
         self.realtime_factor, self.wait_timeout = p["realtime_factor"], p["wait_timeout"]
         self.controller, self.wait_for_subscribers = f"/{p['controller_node']}", int(p["wait_for_subscribers"])
-        self.world = World({k: p[k] for k in WORLD_KEYS}, seed=int(p["seed"]))
+        self.world = robot.make_world({k: p[k] for k in robot.world_keys}, seed=int(p["seed"]))
         self.dt_ns = self.world.config.control_period_ns
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
-        self.sensor_pubs = [self.create_publisher(t, n, STREAM_QOS) for t, n in (
-            (Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
-            (Vector3Stamped, "goal_compass"))]
+        self.sensor_pubs = [self.create_publisher(t, n, STREAM_QOS) for t, n in robot.sensors]
         self.pub_reward = self.create_publisher(Vector3Stamped, "reward", HISTORY_QOS)
         self.pub_clock = self.create_publisher(Clock, "/clock", STREAM_QOS)
         self.refusals = Refusals(self.get_logger().error)
-        self.commands = IdentifiedSubscription(self, TwistStamped, "cmd_vel", STREAM_QOS, self.refusals.guarded(
-            "cmd_vel", self.controller, lambda m: decode_command(m, self.dt_ns), self._on_command, "drives the robot",
-            noun="a cmd_vel command"))
-        self.pub_executed = self.create_publisher(TwistStamped, "~/executed_cmd_vel", HISTORY_QOS)
+        command_type, self.command_topic = robot.command
+        self.commands = IdentifiedSubscription(self, command_type, self.command_topic, STREAM_QOS,
+                                               self.refusals.guarded(
+            self.command_topic, self.controller, lambda m: robot.decode(m, self.dt_ns), self._on_command,
+            "drives the robot", noun=f"a {self.command_topic} command"))
+        self.pub_executed = self.create_publisher(*robot.executed, HISTORY_QOS)
         self.pub_holding = self.create_publisher(Header, "~/holding", STREAM_QOS)
         self.create_service(Trigger, "~/reset", lambda request, response: self._release(response, reset=True))
         self.create_service(Trigger, "~/proceed", lambda request, response: self._release(response, reset=False))
@@ -96,6 +100,7 @@ class SimBridge(Node):
         self.steps_in_episode = 0
         self.hold = CommandHold(p["command_timeout"])  # realtime: the command in force (zero-order hold)
         self.commands_seen = 0
+        self.unstamped_seen = False  # an unstamped command has arrived (republishing stops)
         self.clipped_commands = 0
         self.waiting_since = self.reported_at = time.monotonic()  # lockstep: since the last advance or reset
         self.reported_step = 0
@@ -106,32 +111,36 @@ class SimBridge(Node):
         # episodes from then on come from their own seed sequence, [seed, first_episode].
         self.world.reset(seed=[int(p["seed"]), self.episode] if self.episode else None)
         self._startup_timer = self.create_timer(0.02, self._start_when_subscribed)
-        self.get_logger().info(f"{self.mode} world, seed {p['seed']}, dt {self.dt_ns / 1e6:g} ms, "
-                               f"compass offset {self.world.compass_offset_deg:g}°")
+        self.get_logger().info(f"{self.mode} {robot.name} world, seed {p['seed']}, dt {self.dt_ns / 1e6:g} ms, "
+                               f"{robot.fault} {getattr(self.world, robot.fault):g}")
 
     # -- parameters -------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
         """Validation only (ROS applies none of a request this rejects); the fault is applied after the set."""
         for param in params:
-            reason = fault_problem(param.value) if param.name == FAULT else ""
+            reason = self.robot.fault_problem(param.value) if param.name == self.robot.fault else ""
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, params) -> None:
         for param in params:
-            if param.name == FAULT:
-                self.world.compass_offset_deg = float(param.value)  # between steps: callbacks are serialised
-                self.get_logger().warn(f"compass offset set to {float(param.value):g}°")
+            if param.name == self.robot.fault:
+                setattr(self.world, param.name, float(param.value))  # between steps: callbacks are serialised
+                self.get_logger().warn(f"{param.name} set to {float(param.value):g}")
 
     # -- commands ---------------------------------------------------------
     @property
     def holding(self) -> bool:
         return self.mode == "lockstep" and 0 < self.episode_steps <= self.steps_in_episode
 
-    def _on_command(self, command: tuple[int, np.ndarray]) -> None:
-        """A decoded command of the controller (``wire_guard`` refused anything else)."""
+    def _on_command(self, command: tuple[Optional[int], np.ndarray]) -> None:
+        """A decoded command of the controller (``wire_guard`` refused anything else). An unstamped one (the
+        cart-pole's) answers the step the node last published: the first to arrive after it takes the step."""
         step, action = command
+        if step is None:
+            step = self.step
+            self.unstamped_seen = True
         clipped = np.clip(action, -1.0, 1.0)
         if not np.array_equal(clipped, action):
             self.clipped_commands += 1
@@ -153,7 +162,7 @@ class SimBridge(Node):
     def _record(self, step: int, action: np.ndarray) -> None:
         """A command executed: the record is what ``audit --bag`` checks."""
         self.commands_seen += 1
-        self.pub_executed.publish(fill_command(TwistStamped(), step, action, self.dt_ns))
+        self.pub_executed.publish(self.robot.executed_message(step, action, self.dt_ns))
 
     def _start_when_subscribed(self) -> None:
         """The first observation once every sensor topic has its subscribers (controller, recorder)."""
@@ -166,7 +175,13 @@ class SimBridge(Node):
 
     def _republish_while_waiting(self) -> None:
         """A command can be lost before the controller's writer has matched the simulator's reader (the first
-        step) and to nothing else on a reliable stream; the controller answers a repeated observation again."""
+        step) and to nothing else on a reliable stream; the controller answers a repeated observation again.
+        Unstamped commands cannot say which observation they answer, so a late answer to a repeat would take the
+        next step: for them only the first observation is repeated, until a command has arrived at all."""
+        if self.robot.stamped or not self.unstamped_seen:
+            self._republish_if_late()
+
+    def _republish_if_late(self) -> None:
         if self.ticking is None and not self.holding and time.monotonic() - self.waiting_since >= REPUBLISH_S:
             self._publish(reward=self.last_reward)
 
@@ -220,7 +235,7 @@ class SimBridge(Node):
         if self.holding:
             return (f"waited {waited:.1f} s for ~/reset or ~/proceed (from the learner) at the end of episode "
                     f"{self.episode}, step {self.step}")
-        return (f"waited {waited:.1f} s for the command of step {self.step} on cmd_vel from {self.controller} "
+        return (f"waited {waited:.1f} s for the command of step {self.step} on {self.command_topic} from {self.controller} "
                 f"({self.commands_seen} commands executed, {self.refusals.total(FOREIGN)} foreign and "
                 f"{self.refusals.total(MALFORMED)} malformed refused)")
 
@@ -250,7 +265,7 @@ class SimBridge(Node):
             self.latency.published(self.step, time.perf_counter())
         t = stamp(*step_to_time(self.step, self.dt_ns))
         # Sensors first: they are the controller's critical path in lockstep; reward and clock feed the learner.
-        for pub, msg in zip(self.sensor_pubs, sensor_messages(self.world.sensor_readings(), t)):
+        for pub, msg in zip(self.sensor_pubs, self.robot.sensor_messages(self.world, t)):
             pub.publish(msg)
         self.pub_reward.publish(reward_message(t, reward, self.episode, self.steps_in_episode))
         self.pub_clock.publish(Clock(clock=t))
@@ -263,6 +278,11 @@ class SimBridge(Node):
 
 def main(args=None) -> int:
     return spin_main(lambda argv: SimBridge(), args)
+
+
+def cartpole_main(args=None) -> int:
+    """The cart-pole behind the same node (``python -m sim_bridge.cartpole_node``)."""
+    return spin_main(lambda argv: SimBridge(CARTPOLE), args)
 
 
 if __name__ == "__main__":
