@@ -123,13 +123,16 @@ def _factory(args) -> int:
     return 0
 
 
+DEFAULT_FAULTS = {"robot-adaptation": [-35, -20, 0, 20, 35], "cartpole-adaptation": [0.6]}
+
+
 def _faults(args) -> int:
     from .faults import run_suite
 
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     with cluster_session(args) as cluster:
-        run_suite(args.algos, args.modes, args.offsets, seeds, Path(args.out), args.set or [], args.iterations,
-                  args.workers, cluster)
+        run_suite(args.algos, args.modes, args.offsets or DEFAULT_FAULTS[args.task], seeds, Path(args.out),
+                  args.set or [], args.iterations, args.workers, cluster, args.task)
     return 0
 
 
@@ -214,9 +217,13 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--resume", action="store_true", help="keep the seeds each grid's run already finished")
     add_cluster_options(sweep)
     sweep.set_defaults(func=_sweep)
-    faults = sub.add_parser("faults", help="robot-adaptation over compass offsets, batch modes and algorithms")
+    faults = sub.add_parser("faults", help="a simulated robot over fault sizes (the point robot's compass offsets, "
+                                           "the cart-pole's motor efficiencies), batch modes and algorithms")
+    faults.add_argument("--task", choices=list(DEFAULT_FAULTS), default="robot-adaptation")
     faults.add_argument("--algos", nargs="+", default=["dpo", "pgpe"])
-    faults.add_argument("--offsets", nargs="+", type=float, default=[-35, -20, 0, 20, 35], metavar="DEG")
+    faults.add_argument("--offsets", "--faults", dest="offsets", nargs="+", type=float, default=None,
+                        metavar="SIZE", help="the task's fault parameter: compass offsets in degrees (default "
+                                             "-35 -20 0 20 35), motor efficiencies (default 0.6)")
     faults.add_argument("--modes", nargs="+", choices=["episodic", "continuous"], default=["episodic", "continuous"])
     faults.add_argument("--seeds", type=int, default=10)
     faults.add_argument("--first-seed", type=int, default=0)

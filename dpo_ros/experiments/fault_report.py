@@ -10,6 +10,12 @@ def _num(value, spec=".2f") -> str:
     return "–" if value is None else format(value, spec)
 
 
+def fault_label(row: dict) -> str:
+    """A row's fault as the table and figure name it: degrees for the compass, the parameter otherwise."""
+    key = row.get("fault_key", "compass_offset_deg")
+    return f"{row['offset']:g}°" if key == "compass_offset_deg" else f"{key} {row['offset']:g}"
+
+
 def _excitation(row: dict) -> str:
     """Batches run at excitation design points over all seeds, and the return they cost against their centres
     (– for rows of runs without excitation)."""
@@ -21,7 +27,7 @@ def _excitation(row: dict) -> str:
 def markdown_table(rows: list[dict]) -> str:
     # rows of faults.json files written before commits were recorded have no "commit" column
     produced = all("commit" in r for r in rows)
-    lines = ["| algo | mode | offset | recovery (95 % CI) | mean over iterations | final | pre-fault | post-fault "
+    lines = ["| algo | mode | fault | recovery (95 % CI) | mean over iterations | final | pre-fault | post-fault "
              "(SE) | lowest batch | worst seed final | seeds below fault | rollbacks | excitation batches (return "
              "spent) | random actions |" + (" commit, date |" if produced else ""),
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if produced else "")]
@@ -29,7 +35,7 @@ def markdown_table(rows: list[dict]) -> str:
         ci = "" if r["recovery_ci"] is None else f" ({r['recovery_ci'][0]:.2f}–{r['recovery_ci'][1]:.2f})"
         rec = _num(r["recovery"]) + ci if r["recovery"] is not None else \
             f"n/a (final − pre-fault {r['final_minus_prefault']:+.3f})"
-        lines.append(f"| {r['algo']} | {r['mode']} | {r['offset']:g}° | {rec} | {r['mean_over_iterations']:.3f} | "
+        lines.append(f"| {r['algo']} | {r['mode']} | {fault_label(r)} | {rec} | {r['mean_over_iterations']:.3f} | "
                      f"{r['final']:.3f} | {r['prefault']:.3f} | {r['postfault']:.3f} ({r['postfault_se']:.3f}) | "
                      f"{r['lowest_batch']:.3f} | {r['worst_seed_final']:.3f} | {r['seeds_below_fault']} | "
                      f"{r['rollbacks']} | {_excitation(r)} | {r['random_actions']:,} |"
@@ -60,7 +66,7 @@ def plot_suite(rows: list[dict], out: Path) -> Path:
         ax.errorbar(x, y, yerr=err if len(pts) else None, fmt="o", capsize=3, label=f"{algo}, {mode}")
     ax.axhline(1.0, color="k", ls="--", lw=0.8)
     ax.axhline(0.0, color="r", ls=":", lw=0.8)
-    ax.set_xlabel("compass offset (°)")
+    ax.set_xlabel(rows[0].get("fault_key", "compass_offset_deg").replace("_deg", " (°)").replace("_", " "))
     ax.set_ylabel("recovery (mean over seeds, 95 % CI)")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
@@ -72,7 +78,8 @@ def plot_suite(rows: list[dict], out: Path) -> Path:
                                     label=f"{algo}, {mode}")
                     ax.axhline(r["postfault"], color=line.get_color(), ls=":", lw=0.8)
                     ax.axhline(r["prefault"], color=line.get_color(), ls="--", lw=0.8)
-        ax.set_title(f"offset {offset:g}° (dashed: pre-fault, dotted: post-fault)", fontsize=8)
+        ax.set_title(f"{fault_label({**rows[0], 'offset': offset})} (dashed: pre-fault, dotted: post-fault)",
+                     fontsize=8)
         ax.set_xlabel("iteration")
         ax.set_ylabel("return per 200 steps (mean over seeds)", fontsize=7)
         ax.grid(alpha=0.3)

@@ -1,7 +1,9 @@
-"""The fault suite: every (algorithm, batch mode, compass offset) on the same seeds, one row each.
+"""The fault suite: every (algorithm, batch mode, fault size) on the same seeds, one row each.
 
-``python -m dpo_ros.experiments faults --algos dpo pgpe --offsets -35 -20 0 20 35
---modes episodic continuous --seeds 10 --out DIR`` runs each combination into
+The fault size is the task's fault parameter (``setups.SimulatedRobot.fault_key``): the point robot's compass
+offset in degrees (``--offsets``), the cart-pole's motor efficiency (``--task cartpole-adaptation --faults 0.6``;
+``--faults`` and ``--offsets`` are one option). ``python -m dpo_ros.experiments faults --algos dpo pgpe --offsets
+-35 -20 0 20 35 --modes episodic continuous --seeds 10 --out DIR`` runs each combination into
 ``DIR/runs/<algo>-<mode>-<offset>`` (resumable: finished seeds are kept there),
 then writes ``DIR/faults.json`` (the rows below), ``DIR/faults.md`` and
 ``DIR/faults.png`` and, for DPO, ``DIR/calibration.png`` (predicted against
@@ -18,6 +20,7 @@ import numpy as np
 from .config import resolve_with_options
 from .recovery import recovery
 from .runner import excitation_totals, load_seed_results, run_experiment, write_json_atomic
+from .setups import simulated_robot
 
 BOOTSTRAP_SAMPLES = 2000
 EPISODIC_ONLY = ("pgpe",)
@@ -32,10 +35,14 @@ def run_name(algo: str, mode: str, offset: float) -> str:
     return f"{algo}-{mode}-{offset:g}"
 
 
-def suite_config(algo: str, mode: str, offset: float, sets: list[str], iterations: Optional[int]) -> dict:
-    return resolve_with_options("robot-adaptation", algo, sets, {
-        "batch.mode": ("--modes", mode), "env.compass_offset_deg": ("--offsets", offset),
+def suite_config(algo: str, mode: str, offset: float, sets: list[str], iterations: Optional[int],
+                 task: str = "robot-adaptation") -> dict:
+    key = simulated_robot(task).fault_key
+    option = "--offsets" if key == "compass_offset_deg" else "--faults"  # the name the user most likely typed
+    return resolve_with_options(task, algo, sets, {
+        "batch.mode": ("--modes", mode), f"env.{key}": (option, offset),
         "iterations": ("--iterations", iterations)})
+
 
 
 def bootstrap_ci(values: np.ndarray, level: float = 0.95) -> list[float]:
@@ -59,7 +66,8 @@ def calibration_pairs(results: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     return np.array(predicted), np.array(realised)
 
 
-def suite_row(algo: str, mode: str, offset: float, results: list[dict], tail: int = 10) -> dict:
+def suite_row(algo: str, mode: str, offset: float, results: list[dict], tail: int = 10,
+              fault_key: str = "compass_offset_deg") -> dict:
     """The fault-suite statistics of one combination from its seeds' results."""
     returns = np.array([r["curves"]["return"] for r in results])
     refs = [r["references"] for r in results]
@@ -72,7 +80,7 @@ def suite_row(algo: str, mode: str, offset: float, results: list[dict], tail: in
     rec = np.array(per_seed, float) if defined else None
     lowest = returns.mean(axis=0).min()
     row = {
-        "algo": algo, "mode": mode, "offset": offset, "seeds": [r["seed"] for r in results],
+        "algo": algo, "mode": mode, "offset": offset, "fault_key": fault_key, "seeds": [r["seed"] for r in results],
         "iterations": int(returns.shape[1]),
         "recovery": float(rec.mean()) if defined else None,
         "recovery_ci": bootstrap_ci(rec) if defined else None,
@@ -99,7 +107,7 @@ def suite_row(algo: str, mode: str, offset: float, results: list[dict], tail: in
 
 
 def run_suite(algos, modes, offsets, seeds: list[int], out: Path, sets=(), iterations=None,
-              workers: Optional[int] = None, cluster=None) -> list[dict]:
+              workers: Optional[int] = None, cluster=None, task: str = "robot-adaptation") -> list[dict]:
     """Run (or resume) every combination, then write faults.json, faults.md and faults.png."""
     from .fault_report import write_report
 
@@ -110,13 +118,14 @@ def run_suite(algos, modes, offsets, seeds: list[int], out: Path, sets=(), itera
               flush=True)
     rows, results = [], {}
     for n, (algo, mode, offset) in enumerate(combos, 1):
-        config = suite_config(algo, mode, offset, sets, iterations)
+        config = suite_config(algo, mode, offset, sets, iterations, task)
         run_dir = out / "runs" / run_name(algo, mode, offset)
         print(f"[{n}/{len(combos)}] {run_name(algo, mode, offset)}", flush=True)
         summary = run_experiment(config, seeds, run_dir, workers=workers, resume=True, cluster=cluster)
         done = load_seed_results(config, seeds, run_dir)
         results[run_name(algo, mode, offset)] = [done[s] for s in seeds]
-        rows.append({**suite_row(algo, mode, offset, results[run_name(algo, mode, offset)]),
+        rows.append({**suite_row(algo, mode, offset, results[run_name(algo, mode, offset)],
+                                 fault_key=simulated_robot(task).fault_key),
                      "commit": summary["provenance"]["commit"], "date": summary["provenance"]["date"]})
         write_json_atomic(out / "faults.json", {"rows": rows, "sets": list(sets)})
     write_report(rows, out, results)
