@@ -44,7 +44,7 @@ def test_show_reads_the_policies_of_the_run(tiny_run):
     assert (shown.seed, shown.iteration, shown.iterations) == (0, 1, 2)
     assert np.array_equal(factory.theta, thetas[0]) and np.array_equal(faulty.theta, thetas[0])
     assert np.array_equal(learnt.theta, thetas[1])
-    assert (factory.compass_offset_deg, faulty.compass_offset_deg, learnt.compass_offset_deg) == (0.0, 20.0, 20.0)
+    assert (factory.fault, faulty.fault, learnt.fault) == (0.0, 20.0, 20.0)
     assert load_show_run(tiny_run).iteration == 2  # the last θ by default
 
 

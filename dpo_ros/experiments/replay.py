@@ -1,8 +1,9 @@
-"""Replay a robot run's policies on the world's own goal and yaw sequence: what ``show`` draws and films.
+"""Replay a simulated robot run's policies on the world's own start sequence: what ``show`` draws and films.
 
 Three policies are shown (thesis §6.5.3): the factory θ (the run's θ0) on the
-healthy robot, the same θ with the run's compass fault, and the θ the run had
-after K DPO updates, with the fault. Run directories of the offline runner
+healthy robot, the same θ with the run's fault (the point robot's compass
+offset, the cart-pole's motor efficiency), and the θ the run had after K DPO
+updates, with the fault. Run directories of the offline runner
 (``summary.json``, ``thetas_seed<S>.json``) and of ``bringup`` (the same two
 files, or ``config.json`` while unfinished) are read alike.
 
@@ -16,22 +17,21 @@ depends on where the robot is (``goal_min_distance``).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Optional
 
 import numpy as np
 
-from sim_bridge.world import OBSERVATION_NAMES, World, WorldConfig
-
 from ..core import LinearPolicy
+from .setups import SimulatedRobot, simulated_robot
 
 
 @dataclass(frozen=True)
 class ShownPolicy:
     label: str
     theta: np.ndarray
-    compass_offset_deg: float
+    fault: float  # the task's fault parameter in force: compass offset (°) or motor efficiency
 
 
 @dataclass(frozen=True)
@@ -87,45 +87,52 @@ def load_show_run(run_dir: Path, seed: Optional[int] = None, iteration: Optional
     (default: the last) with it."""
     run_dir = Path(run_dir)
     config = _run_config(run_dir)
-    if config["task"] != "robot-adaptation":
-        raise ValueError(f"show replays robot-adaptation runs; {run_dir} is a {config['task']} run")
+    try:
+        robot = simulated_robot(config["task"])
+    except ValueError:
+        raise ValueError(f"show replays simulated-robot runs; {run_dir} is a {config['task']} run") from None
     seed, thetas = _run_thetas(run_dir, seed)
     last = len(thetas) - 1
     iteration = last if iteration is None else iteration
     if not 0 <= iteration <= last:
         raise ValueError(f"--iteration must be in 0..{last} (θ after that many updates), got {iteration}")
-    fault = float(config["env"]["compass_offset_deg"])
+    fault = float(config["env"][robot.fault_key])
+    named = fault_name(robot, fault)
     factory = np.asarray(thetas[0], float)
-    policies = (ShownPolicy("factory θ, no fault", factory, 0.0),
-                ShownPolicy(f"factory θ, {fault:g}° fault", factory, fault),
-                ShownPolicy(f"θ after {iteration} iterations, {fault:g}° fault", np.asarray(thetas[iteration], float),
+    policies = (ShownPolicy("factory θ, no fault", factory, robot.healthy),
+                ShownPolicy(f"factory θ, {named}", factory, fault),
+                ShownPolicy(f"θ after {iteration} iterations, {named}", np.asarray(thetas[iteration], float),
                             fault))
     return ShowRun(config=config, seed=seed, iteration=iteration, iterations=last, policies=policies)
 
 
-def world_settings(env: dict, compass_offset_deg: float) -> dict:
-    """The run's world constants with the shown compass offset, in force from the first step.
+def fault_name(robot: SimulatedRobot, fault: float) -> str:
+    return f"{fault:g}° fault" if robot.fault_key == "compass_offset_deg" else f"{robot.fault_key} {fault:g}"
+
+
+def world_settings(env: dict, fault: float, task: str = "robot-adaptation") -> dict:
+    """The run's world constants with the shown fault, in force from the first step.
 
     Keys of the task's env section that are no world constant (a fault schedule, say) are left out:
     a replay shows each policy under one fault throughout.
     """
-    known = {f.name for f in fields(WorldConfig)}
-    return {**{k: v for k, v in env.items() if k in known}, "compass_offset_deg": compass_offset_deg}
+    robot = simulated_robot(task)
+    return {**{k: v for k, v in env.items() if k in robot.world_keys}, robot.fault_key: fault}
 
 
 def episode_seed(seed: int, episode: int):
     return seed if episode == 0 else [seed, episode]
 
 
-def replay_steps(policy: ShownPolicy, world_config: dict, seed: int, episodes: int,
-                 steps: int) -> Iterator[tuple[int, int, World, float]]:
+def replay_steps(policy: ShownPolicy, world_config: dict, seed: int, episodes: int, steps: int,
+                 task: str = "robot-adaptation") -> Iterator[tuple[int, int, object, float]]:
     """Yield (episode, step, world, reward) after each reset (step 0, reward 0) and after every step.
 
     Actions are the controller's: ``LinearPolicy.act`` on one observation.
     """
-    world = World(world_settings(world_config, policy.compass_offset_deg), seed=seed)
-    act = LinearPolicy(len(OBSERVATION_NAMES), -np.ones(2), np.ones(2)).act
+    world = simulated_robot(task).world(world_settings(world_config, policy.fault, task), seed=seed)
     theta = policy.theta
+    act = LinearPolicy(theta.shape[1], -np.ones(theta.shape[0]), np.ones(theta.shape[0])).act
     for episode in range(episodes):
         obs = world.reset(seed=episode_seed(seed, episode))
         yield episode, 0, world, 0.0
@@ -144,3 +151,15 @@ def record(policy: ShownPolicy, world_config: dict, seed: int, episodes: int, st
         goals[episode, step] = world.goal
         rewards[episode, step] = reward
     return [EpisodeTrace(positions[e], goals[e], rewards[e, 1:]) for e in range(episodes)]
+
+
+def record_observations(policy: ShownPolicy, world_config: dict, seed: int, episodes: int, steps: int,
+                        task: str) -> np.ndarray:
+    """(episodes, steps + 1, N): the observation after each reset and each step (the cart-pole's joint readings)."""
+    states = None
+    for episode, step, world, _ in replay_steps(policy, world_config, seed, episodes, steps, task):
+        obs = world.observation()
+        if states is None:
+            states = np.empty((episodes, steps + 1, len(obs)))
+        states[episode, step] = obs
+    return states

@@ -61,6 +61,7 @@ class SimulatedRobot:
     fault_key: str  # the env key of the fault's size
     healthy: float  # that key's value without the fault
     factory_file: str  # the shipped θ0 under config/
+    world_keys: tuple  # the world's constants: what an env section may set besides the task's own keys
     reward_model: Optional[Callable[[dict], Callable]] = None  # env section -> reward_fn(s, a, s') (dpo.rewards: model)
 
 
@@ -74,12 +75,13 @@ def cartpole_reward_model(env: dict) -> Callable:
 
 
 def _robots() -> dict[str, SimulatedRobot]:
-    from sim_bridge.cartpole_world import CartPoleWorld
-    from sim_bridge.world import World
+    from sim_bridge.cartpole_world import CARTPOLE_KEYS, CartPoleWorld
+    from sim_bridge.world import WORLD_KEYS, World
 
-    return {"robot-adaptation": SimulatedRobot(RobotAdaptation, World, "compass_offset_deg", 0.0, FACTORY_POLICY_FILE),
+    return {"robot-adaptation": SimulatedRobot(RobotAdaptation, World, "compass_offset_deg", 0.0, FACTORY_POLICY_FILE,
+                                               WORLD_KEYS),
             "cartpole-adaptation": SimulatedRobot(CartPoleAdaptation, CartPoleWorld, "motor_efficiency", 1.0,
-                                                  CARTPOLE_FACTORY_POLICY_FILE, cartpole_reward_model)}
+                                                  CARTPOLE_FACTORY_POLICY_FILE, CARTPOLE_KEYS, cartpole_reward_model)}
 
 
 def simulated_robot(task: str) -> SimulatedRobot:
