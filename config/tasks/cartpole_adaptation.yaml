@@ -46,7 +46,8 @@ dpo:
   - [0.0, 0.0, 0.31152, 1.002802]
   horizon: 200            # γ = 1: finite-horizon planning over one episode
   epsilon: 1.0e-7
-  tie_tolerance: 1.0e-6
+  tie_tolerance: 0.1       # return units: an action this close to the cell's best counts as optimal, so
+                          # noise-sized differences move nothing (1e-6 drove the cart gain negative, seeds 100-101)
   projection_steps: 1000
   projection_patience: 100
   projection_targets: shifted  # the cell's mean action moves to the δ-MDP's choice, the gains stay
