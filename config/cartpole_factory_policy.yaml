@@ -6,8 +6,8 @@ theta:
   - 0.280826
   - 3.342102
   - 0.845983
-return: -34.412284575020905
-faulty_return: -52.44392136944609
+return: -12.396110255736694
+faulty_return: -29.511176256086536
 evaluation: "100 episodes \xD7 200 steps of CartPoleWorld(seed=1000), motor efficiency 1 and 0.6"
 derivation:
   method: discrete LQR on the control step linearised about upright rest (central differences, h = 1e-06, pushes off)

@@ -110,8 +110,10 @@ def _evaluate(args) -> int:
 def _factory(args) -> int:
     from ..config_files import config_dir
     from .factory import train_factory_policy, write_factory_policy
-    from .setups import FACTORY_POLICY_FILE
+    from .setups import FACTORY_POLICY_FILE, simulated_robot
 
+    if args.task == "cartpole-adaptation":
+        return _cartpole_factory(args, Path(args.out) if args.out else config_dir() / simulated_robot(args.task).factory_file)
     out = Path(args.out) if args.out else config_dir() / FACTORY_POLICY_FILE
     result = train_factory_policy(args.seed, args.set or [], args.iterations)
     command = " ".join(["python -m dpo_ros.experiments factory", f"--seed {args.seed}"]
@@ -124,6 +126,19 @@ def _factory(args) -> int:
 
 
 DEFAULT_FAULTS = {"robot-adaptation": [-35, -20, 0, 20, 35], "cartpole-adaptation": [0.6]}
+
+
+def _cartpole_factory(args, out: Path) -> int:
+    """The cart-pole's factory θ is derived (LQR), not trained: no seed, no iterations."""
+    from .cartpole_factory import cartpole_factory_policy, write_cartpole_factory_policy
+
+    result = cartpole_factory_policy(args.set or [])
+    command = " ".join(["python -m dpo_ros.experiments factory --task cartpole-adaptation"]
+                       + [f"--set {a}" for a in args.set or []])
+    write_cartpole_factory_policy(result, out, command)
+    print(f"factory policy: θ {result['theta']}, return {result['return']:.3f} healthy and "
+          f"{result['faulty_return']:.3f} faulty ({result['evaluation']}) -> {out}")
+    return 0
 
 
 def _faults(args) -> int:
@@ -198,10 +213,13 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("dirs", nargs="+")
     evaluate.add_argument("--episodes", type=int, default=TEST_EPISODES)
     evaluate.set_defaults(func=_evaluate)
-    factory = sub.add_parser("factory", help="train the pre-fault robot policy with PGPE (no fault)")
+    factory = sub.add_parser("factory", help="the pre-fault policy: the point robot's trained with PGPE (no fault), "
+                                             "the cart-pole's derived by LQR")
+    factory.add_argument("--task", choices=["robot-adaptation", "cartpole-adaptation"], default="robot-adaptation")
     factory.add_argument("--seed", type=int, default=0)
     factory.add_argument("--iterations", type=int, default=None, help="default: factory.iterations of the config")
-    factory.add_argument("--out", default=None, help="default: config/robot_factory_policy.yaml")
+    factory.add_argument("--out", default=None, help="default: config/robot_factory_policy.yaml "
+                                                     "(config/cartpole_factory_policy.yaml for the cart-pole)")
     factory.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE")
     factory.set_defaults(func=_factory)
     sweep = sub.add_parser("sweep", help="run TASK with ALGO on several grids (the §6.2 resolution study)")
@@ -249,7 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.set_defaults(func=_reproduce)
     show = sub.add_parser("show", help="robot runs: trajectories.png (and robot.mp4) of the factory θ without and "
                                        "with the fault and of a learnt θ with it")
-    show.add_argument("run_dir", help="an offline robot-adaptation run directory or a bringup run directory")
+    show.add_argument("run_dir", help="an offline robot-adaptation or cartpole-adaptation run directory, or a "
+                                      "bringup run directory")
     show.add_argument("--seed", type=int, default=None, help="default: the run's first seed")
     show.add_argument("--iteration", type=int, default=None,
                       help="show the θ after this many DPO updates (0: the factory θ; default: the last)")
