@@ -11,8 +11,9 @@ from dpo_ros.experiments.cli import main
 from dpo_ros.experiments.provenance import code_commit
 from dpo_ros.experiments.render import FIGURE_PARTS, replace_blocks, update_docs
 
-ROWS = {"minigolf": 6, "double-integrator": 6, "fault-suite": 15 + 2, "robot-thesis": 4, "ros-demo": 1,
-        "cost": 5 + 1}  # the suite's 15 combinations, the mid-run faults (20°, −35°); the cost table's parts, total
+ROWS = {"minigolf": 6, "double-integrator": 6, "fault-suite": 15 + 2, "robot-thesis": 4, "cartpole": 2,
+        "ros-demo": 1, "cost": 6 + 1}  # the suite's 15 combinations, the mid-run faults (20°, −35°); the cart-pole's
+# motor fault in both modes; the cost table's parts, total
 
 
 @pytest.fixture(scope="module")

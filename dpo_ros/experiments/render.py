@@ -117,6 +117,13 @@ def fault_suite_table(out: Path) -> str | None:
     return "".join(parts) or None
 
 
+def cartpole_table(out: Path) -> str | None:
+    from .fault_report import markdown_table
+
+    path = out / "cartpole" / "suite" / "faults.json"
+    return markdown_table(json.loads(path.read_text())["rows"]) if path.is_file() else None
+
+
 def robot_thesis_table(out: Path, stamp: dict) -> str | None:
     """The thesis settings against PGPE; PGPE's rows are the fault suite's runs of the same configs."""
     paths = {"dpo-thesis, 20°": out / "robot" / "thesis" / "dpo-thesis-20",
@@ -218,7 +225,7 @@ def render_tables(out: Path) -> dict[str, str]:
     tables = {"minigolf": minigolf_table(out, stamps["minigolf"]),
               "double-integrator": double_integrator_table(out, stamps["double-integrator"]),
               "fault-suite": fault_suite_table(out), "robot-thesis": robot_thesis_table(out, stamps["robot-thesis"]),
-              "ros-demo": demo_table(out, manifest), "cost": cost_table(manifest)}
+              "cartpole": cartpole_table(out), "ros-demo": demo_table(out, manifest), "cost": cost_table(manifest)}
     return {name: text for name, text in tables.items() if text is not None}
 
 

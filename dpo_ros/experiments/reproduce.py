@@ -1,7 +1,7 @@
 """``python -m dpo_ros.experiments reproduce``: every experiment behind docs/results.md, then its tables and figures.
 
 The parts, in order: Minigolf (§6.1), the Double Integrator grid study and its evaluation (§6.2), the
-robot's fault suite and the thesis settings (§6.3), and the ROS demo (``bringup``). Each run goes to its
+robot's fault suite and the thesis settings (§6.3), the cart-pole's motor fault, and the ROS demo (``bringup``). Each run goes to its
 own directory under OUT (``OUT/minigolf/dpo``, ``OUT/robot/suite``, ``OUT/demo`` …) with the seed-level
 resume of the runner, so a stopped reproduction continues where it stopped; a part finished at the same
 scale is skipped. ``OUT/reproduce.json`` records each part's scale, wall time, commit and date; the
@@ -35,12 +35,14 @@ class Scale:
 
 
 SCALES = {
-    "full": Scale(seeds={"minigolf": 10, "double-integrator": 5, "robot-adaptation": 10},
-                  iterations={"minigolf": None, "double-integrator": None, "robot-adaptation": None}),
-    "smoke": Scale(seeds={"minigolf": 2, "double-integrator": 2, "robot-adaptation": 2},
-                   iterations={"minigolf": 3, "double-integrator": 3, "robot-adaptation": 3},
+    "full": Scale(seeds={"minigolf": 10, "double-integrator": 5, "robot-adaptation": 10, "cartpole-adaptation": 10},
+                  iterations={"minigolf": None, "double-integrator": None, "robot-adaptation": None,
+                              "cartpole-adaptation": None}),
+    "smoke": Scale(seeds={"minigolf": 2, "double-integrator": 2, "robot-adaptation": 2, "cartpole-adaptation": 2},
+                   iterations={"minigolf": 3, "double-integrator": 3, "robot-adaptation": 3, "cartpole-adaptation": 3},
                    sets={"minigolf": ["batch.episodes=40"], "double-integrator": ["batch.episodes=20"],
-                         "robot-adaptation": ["batch.episodes=2", "batch.steps=40", "reference.episodes=2"]},
+                         "robot-adaptation": ["batch.episodes=2", "batch.steps=40", "reference.episodes=2"],
+                         "cartpole-adaptation": ["batch.episodes=2", "batch.steps=40", "reference.episodes=2"]},
                    test_episodes=2000),
 }
 
@@ -51,6 +53,7 @@ MINIGOLF_RUNS = [("dpo", "dpo", []), ("dpo-interval", "dpo-interval", []), ("dpo
 DI_GRIDS = [3, 5, 9, 13]
 SUITE = {"algos": ["dpo", "pgpe"], "modes": ["episodic", "continuous"], "offsets": [-35, -20, 0, 20, 35]}
 MIDRUN = {"algos": ["dpo"], "modes": ["continuous"], "offsets": [20, -35], "sets": ["env.fault_at_iteration=20"]}
+CARTPOLE = {"algos": ["dpo"], "modes": ["episodic", "continuous"], "offsets": [0.6], "task": "cartpole-adaptation"}
 
 
 class Reproduction:
@@ -118,13 +121,18 @@ class Reproduction:
     def _suite(self, out: Path, spec: dict) -> None:
         from .faults import run_suite
 
-        run_suite(spec["algos"], spec["modes"], spec["offsets"], self.seeds("robot-adaptation"), out,
-                  [*self.scale.sets.get("robot-adaptation", []), *spec.get("sets", [])],
-                  self.scale.iterations["robot-adaptation"], self.workers, self.cluster)
+        task = spec.get("task", "robot-adaptation")
+        run_suite(spec["algos"], spec["modes"], spec["offsets"], self.seeds(task), out,
+                  [*self.scale.sets.get(task, []), *spec.get("sets", [])], self.scale.iterations[task], self.workers,
+                  self.cluster, task)
 
     def fault_suite(self) -> None:
         self._suite(self.out / "robot" / "suite", SUITE)
         self._suite(self.out / "robot" / "suite-midrun", MIDRUN)
+
+    def cartpole(self) -> None:
+        """The cart-pole's motor fault, both batch modes (docs/architecture.md, cart-pole)."""
+        self._suite(self.out / "cartpole" / "suite", CARTPOLE)
 
     def robot_thesis(self) -> None:
         root = self.out / "robot" / "thesis"
@@ -145,7 +153,7 @@ class Reproduction:
 
 PARTS = {"minigolf": Reproduction.minigolf, "double-integrator": Reproduction.double_integrator,
          "fault-suite": Reproduction.fault_suite, "robot-thesis": Reproduction.robot_thesis,
-         "demo": Reproduction.demo}
+         "cartpole": Reproduction.cartpole, "demo": Reproduction.demo}
 
 
 def reproduce(out: Path, scale: str, parts=None, cluster=None, workers=None) -> dict:
