@@ -44,7 +44,7 @@ from typing import Mapping, Sequence
 import mujoco
 import numpy as np
 
-from .world_checks import check_finite, check_schedule, config_from_dict, control_period_ns
+from .world_checks import as_config, check_finite, check_schedule, config_from_dict, control_period_ns
 
 MODEL_PATH = Path(__file__).with_name("models") / "cartpole.xml"
 JOINT_NAMES = ("cart", "pole")
@@ -123,11 +123,7 @@ class CartPoleWorld:
     observation_names = OBSERVATION_NAMES
 
     def __init__(self, config: CartPoleConfig | Mapping[str, object] | None = None, seed: int = 0):
-        if config is None:
-            config = CartPoleConfig()
-        elif not isinstance(config, CartPoleConfig):
-            config = CartPoleConfig.from_dict(config)
-        self.config = config
+        self.config = config = as_config(CartPoleConfig, config)
         self.model = mujoco.MjModel.from_xml_path(str(MODEL_PATH))
         self.data = mujoco.MjData(self.model)
         self._rng = np.random.default_rng(seed)

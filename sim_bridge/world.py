@@ -48,7 +48,7 @@ from typing import Mapping, Sequence
 import mujoco
 import numpy as np
 
-from .world_checks import check_finite, check_schedule, config_from_dict, control_period_ns, model_timestep
+from .world_checks import as_config, check_finite, check_schedule, config_from_dict, control_period_ns, model_timestep
 
 MODEL_PATH = Path(__file__).with_name("models") / "point_robot.xml"
 
@@ -175,11 +175,7 @@ class World:
     observation_names = OBSERVATION_NAMES
 
     def __init__(self, config: WorldConfig | Mapping[str, object] | None = None, seed: int = 0):
-        if config is None:
-            config = WorldConfig()
-        elif not isinstance(config, WorldConfig):
-            config = WorldConfig.from_dict(config)
-        self.config = config
+        self.config = config = as_config(WorldConfig, config)
         self.model = mujoco.MjModel.from_xml_path(str(MODEL_PATH))
         self.data = mujoco.MjData(self.model)
         self.model.geom("goal").size[0] = config.goal_radius

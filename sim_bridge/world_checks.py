@@ -43,6 +43,13 @@ def config_from_dict(cls, values: Mapping[str, object]):
     return cls(**values)
 
 
+def as_config(cls, config):
+    """``config`` as a ``cls``: the defaults for None, a dict's keys checked (``config_from_dict``)."""
+    if config is None:
+        return cls()
+    return config if isinstance(config, cls) else config_from_dict(cls, config)
+
+
 @functools.cache
 def model_timestep(model_path: Path) -> float:
     """The physics step of an MJCF model in seconds (its <option timestep>)."""
