@@ -1,5 +1,7 @@
 """cartpole-adaptation offline: the shipped factory policy and model against their derivation, the fault's cost,
 the references, the learner's reward model and a short run without random actions."""
+import json
+
 import numpy as np
 import pytest
 
@@ -13,6 +15,7 @@ from dpo_ros.experiments.setups import (CARTPOLE_FACTORY_POLICY_FILE, TASKS, loa
 from sim_bridge.cartpole_world import CartPoleWorld
 
 SMALL = ["batch.episodes=3", "batch.steps=60", "reference.episodes=3"]
+TASK = "cartpole-adaptation"
 
 
 def config(*sets):
@@ -100,3 +103,16 @@ def test_the_policy_is_one_row_over_the_four_joint_readings():
     setup = task_setup(config(*SMALL), 0)
     assert isinstance(setup.policy, LinearPolicy) and setup.theta0.shape == (1, 4)
     assert setup.env.state_dim == 4 and list(setup.env.action_low) == [-1.0]
+
+
+def test_the_fault_suite_runs_the_cartpole_by_its_motor_efficiency(tmp_path):
+    from dpo_ros.experiments.cli import main
+
+    out = tmp_path / "suite"
+    assert main(["faults", "--task", TASK, "--faults", "0.6", "--algos", "dpo", "--modes", "episodic", "--seeds", "1",
+                 "--iterations", "2", "--workers", "1", "--out", str(out), *sum((["--set", s] for s in SMALL), [])]) == 0
+    rows = json.loads((out / "faults.json").read_text())["rows"]
+    assert [(r["algo"], r["mode"], r["offset"], r["fault_key"]) for r in rows] == [
+        ("dpo", "episodic", 0.6, "motor_efficiency")]
+    assert rows[0]["random_actions"] == 0 and (out / "runs" / "dpo-episodic-0.6" / "summary.json").is_file()
+    assert "| motor_efficiency 0.6 |" in (out / "faults.md").read_text()
