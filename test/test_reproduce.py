@@ -52,7 +52,7 @@ def test_a_second_run_skips_every_part_and_renders_the_same_tables(smoke, capsys
     before = {p.name: p.read_text() for p in (smoke / "tables").iterdir() if p.name != "cost.md"}
     manifest = json.loads((smoke / "reproduce.json").read_text())
     assert main(["reproduce", "--scale", "smoke", "--out", str(smoke)]) == 0
-    assert capsys.readouterr().out.count("finished earlier") == 5
+    assert capsys.readouterr().out.count("finished earlier") == 6  # every part of PARTS
     assert json.loads((smoke / "reproduce.json").read_text()) == manifest
     assert {p.name: p.read_text() for p in (smoke / "tables").iterdir() if p.name != "cost.md"} == before
 
