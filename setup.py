@@ -15,6 +15,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/tasks", glob("config/tasks/*.yaml")),
+        (f"share/{PACKAGE}/config/interfaces", glob("config/interfaces/*.yaml")),
     ],
     install_requires=["setuptools"],
     # seeds as Ray tasks (--cluster ray); the tested closure is pinned in requirements-cluster.txt
@@ -29,6 +30,7 @@ setup(
         "console_scripts": [
             "dpo-experiment = dpo_ros.experiments.cli:main",
             "sim_bridge = sim_bridge.node:main",
+            "cartpole_sim = sim_bridge.node:cartpole_main",
             "controller = dpo_ros.nodes.controller:main",
             "learner = dpo_ros.nodes.learner:main",
             "recorder = dpo_ros.nodes.recorder:main",

@@ -49,7 +49,7 @@ from .world_checks import as_config, check_finite, check_schedule, config_from_d
 MODEL_PATH = Path(__file__).with_name("models") / "cartpole.xml"
 JOINT_NAMES = ("cart", "pole")
 OBSERVATION_NAMES = ("cart_position", "cart_velocity", "pole_angle", "pole_angular_velocity")
-NEWTONS_PER_COMMAND = 10.0  # the motor's gear in models/cartpole.xml
+NEWTONS_PER_COMMAND = 10.0  # the cart force of a full command (models/cartpole.xml's ctrlrange)
 
 
 @dataclass(frozen=True)
@@ -185,8 +185,10 @@ class CartPoleWorld:
         if not self._ready:
             raise RuntimeError("call reset() before step()")
         command, clipped = _command(action)
-        force = command * self._efficiency * NEWTONS_PER_COMMAND
-        self.data.ctrl[0] = command * self._efficiency  # the share of the command the motor delivers
+        # The commanded force first, as a command in N over ROS is (its command / 10 N × 10 N is that force again),
+        # then the share of it the motor delivers.
+        force = command * NEWTONS_PER_COMMAND * self._efficiency
+        self.data.ctrl[0] = force
         mujoco.mj_step(self.model, self.data, self.config.frame_skip)
         self._steps += 1
         self._steps_since_reset += 1

@@ -1,36 +1,29 @@
 """The ``sim_bridge`` node: the MuJoCo world on ROS 2 (sensors out, commands in, /clock, reset).
 
-One node for both simulated robots: what differs (world, fault, sensor messages, command, executed record) is
-their ``robot_io.RobotIO``; ``python -m sim_bridge.node`` runs the point robot, ``python -m
-sim_bridge.cartpole_node`` the cart-pole. The protocol below is the same for both.
+One node for both simulated robots: what differs (world, fault, sensor messages, command, executed record) is their
+``robot_io.RobotIO``; ``python -m sim_bridge.node`` runs the point robot, ``python -m sim_bridge.cartpole_node`` the
+cart-pole. The protocol below is the same for both.
 
-Modes. ``lockstep``: the world advances one control step only when the
-command for the current step arrives, so a run is bit-identical to the offline
-runner with the same seed; with ``episode_steps`` > 0 it holds after that many
-steps of an episode until the learner releases it: ``~/reset`` starts the next
-episode from a new start (episodic batches), ``~/proceed`` the next segment
-from where the robot stands (continuous batches: the world waits while the
-learner updates, so what it does then is fixed, not timing).
-``realtime``: the world steps on the wall clock (× ``realtime_factor``) with
-the last valid command held between steps (zero-order hold), from the first
-command on (until then it repeats the first observation, as lockstep does, so
-the robot never runs on commands that cannot reach it yet); with no command
-for ``command_timeout`` seconds (a dead controller) the robot stops (zero
-command), counted and reported (WARN), until commands come again.
+Modes. ``lockstep``: the world advances one control step only when the command for the current step arrives, so a
+run is bit-identical to the offline runner with the same seed; with ``episode_steps`` > 0 it holds after that many
+steps of an episode until the learner releases it: ``~/reset`` starts the next episode from a new start (episodic
+batches), ``~/proceed`` the next segment from where the robot stands (continuous batches: the world waits while the
+learner updates, so what it does then is fixed, not timing). ``realtime``: the world steps on the wall clock
+(× ``realtime_factor``) with the last valid command held between steps (zero-order hold), from the first command on
+(until then it repeats the first observation, as lockstep does, so the robot never runs on commands that cannot
+reach it yet); with no command for ``command_timeout`` seconds (a dead controller) the robot stops (zero command),
+counted and reported (WARN), until commands come again.
 
-A malformed command (NaN/Inf, a stamp off the step grid, another frame) or one
-from another node than ``controller_node`` is refused (``wire_guard``: counted
-per source, logged, on ``/diagnostics``) and changes nothing: the last valid
-command stays in force. Out-of-range controls are clipped to [−1, 1] and
-counted. The fault is the dynamic parameter (the point robot's
-``compass_offset_deg``, the cart-pole's ``motor_efficiency``); every other parameter is read-only (``sim_parameters``). Holding in lockstep,
-the simulator says so on ``~/holding`` for the controller's watchdog.
+A malformed command (NaN/Inf, a stamp off the step grid, another frame) or one from another node than
+``controller_node`` is refused (``wire_guard``: counted per source, logged, on ``/diagnostics``) and changes
+nothing: the last valid command stays in force. Out-of-range controls are clipped to [−1, 1] and counted. The fault
+is the dynamic parameter (the point robot's ``compass_offset_deg``, the cart-pole's ``motor_efficiency``); every
+other parameter is read-only (``parameters``). Holding in lockstep, the simulator says so on ``~/holding`` for the
+controller's watchdog.
 
-No silent stall: in lockstep, waiting longer than ``wait_timeout`` seconds
-for the controller's command or the learner's reset logs exactly what it
-waits for, reports it on ``/diagnostics`` (ERROR) and ends the node with exit
-code 3 (``bringup`` exits with that reason). ``/diagnostics`` (1 Hz): steps/s,
-real-time factor, refused commands.
+No silent stall: in lockstep, waiting longer than ``wait_timeout`` seconds for the controller's command or the
+learner's reset logs exactly what it waits for, reports it on ``/diagnostics`` (ERROR) and ends the node with exit
+code 3 (``bringup`` exits with that reason). ``/diagnostics`` (1 Hz): steps/s, real-time factor, refused commands.
 """
 from __future__ import annotations
 
@@ -40,7 +33,6 @@ from typing import Optional
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RclpyClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
@@ -57,6 +49,7 @@ from dpo_ros.nodes.publisher_identity import IdentifiedSubscription
 from dpo_ros.nodes.wire import BASE_FRAME, step_to_time
 from dpo_ros.nodes.wire_guard import FOREIGN, MALFORMED, Refusals
 from sim_bridge.messages import reward_message
+from sim_bridge.parameters import watch_fault
 from sim_bridge.robot_io import CARTPOLE, POINT_ROBOT, RobotIO
 
 STALLED_EXIT_CODE = 3
@@ -74,8 +67,7 @@ class SimBridge(Node):
         self.controller, self.wait_for_subscribers = f"/{p['controller_node']}", int(p["wait_for_subscribers"])
         self.world = robot.make_world({k: p[k] for k in robot.world_keys}, seed=int(p["seed"]))
         self.dt_ns = self.world.config.control_period_ns
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
+        watch_fault(self, robot.fault, robot.fault_problem, self._set_fault)
 
         self.sensor_pubs = [self.create_publisher(t, n, STREAM_QOS) for t, n in robot.sensors]
         self.pub_reward = self.create_publisher(Vector3Stamped, "reward", HISTORY_QOS)
@@ -114,20 +106,9 @@ class SimBridge(Node):
         self.get_logger().info(f"{self.mode} {robot.name} world, seed {p['seed']}, dt {self.dt_ns / 1e6:g} ms, "
                                f"{robot.fault} {getattr(self.world, robot.fault):g}")
 
-    # -- parameters -------------------------------------------------------
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        """Validation only (ROS applies none of a request this rejects); the fault is applied after the set."""
-        for param in params:
-            reason = self.robot.fault_problem(param.value) if param.name == self.robot.fault else ""
-            if reason:
-                return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
-
-    def _after_set_parameters(self, params) -> None:
-        for param in params:
-            if param.name == self.robot.fault:
-                setattr(self.world, param.name, float(param.value))  # between steps: callbacks are serialised
-                self.get_logger().warn(f"{param.name} set to {float(param.value):g}")
+    def _set_fault(self, value: float) -> None:
+        setattr(self.world, self.robot.fault, value)
+        self.get_logger().warn(f"{self.robot.fault} set to {value:g}")
 
     # -- commands ---------------------------------------------------------
     @property
@@ -178,11 +159,8 @@ class SimBridge(Node):
         step) and to nothing else on a reliable stream; the controller answers a repeated observation again.
         Unstamped commands cannot say which observation they answer, so a late answer to a repeat would take the
         next step: for them only the first observation is repeated, until a command has arrived at all."""
-        if self.robot.stamped or not self.unstamped_seen:
-            self._republish_if_late()
-
-    def _republish_if_late(self) -> None:
-        if self.ticking is None and not self.holding and time.monotonic() - self.waiting_since >= REPUBLISH_S:
+        late = self.ticking is None and not self.holding and time.monotonic() - self.waiting_since >= REPUBLISH_S
+        if late and (self.robot.stamped or not self.unstamped_seen):
             self._publish(reward=self.last_reward)
 
     def _realtime_tick(self) -> None:
@@ -235,8 +213,8 @@ class SimBridge(Node):
         if self.holding:
             return (f"waited {waited:.1f} s for ~/reset or ~/proceed (from the learner) at the end of episode "
                     f"{self.episode}, step {self.step}")
-        return (f"waited {waited:.1f} s for the command of step {self.step} on {self.command_topic} from {self.controller} "
-                f"({self.commands_seen} commands executed, {self.refusals.total(FOREIGN)} foreign and "
+        return (f"waited {waited:.1f} s for the command of step {self.step} on {self.command_topic} from "
+                f"{self.controller} ({self.commands_seen} commands executed, {self.refusals.total(FOREIGN)} foreign and "
                 f"{self.refusals.total(MALFORMED)} malformed refused)")
 
     def _report(self) -> None:

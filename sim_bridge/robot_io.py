@@ -15,22 +15,21 @@ The node (``node.py``) keeps everything else — lockstep and realtime stepping,
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
-from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import Imu, JointState, MagneticField
 from std_msgs.msg import Float64MultiArray
 
 from dpo_ros.nodes.ros_common import stamp
-from dpo_ros.nodes.sim_parameters import FAULT, START_UP, declare_sim_parameters, fault_problem, start_up_problems
 from dpo_ros.nodes.wire import MalformedMessage, decode_command, fill_command, step_to_time
 
-from .cartpole_world import CARTPOLE_KEYS, JOINT_NAMES, NEWTONS_PER_COMMAND, CartPoleConfig, CartPoleWorld
+from .cartpole_world import CARTPOLE_KEYS, JOINT_NAMES, NEWTONS_PER_COMMAND, CartPoleWorld
 from .messages import sensor_messages
+from .parameters import (CARTPOLE_FAULT, FAULT, declare_cartpole_parameters, declare_sim_parameters,
+                         efficiency_problem, fault_problem)
 from .world import WORLD_KEYS, World
 
 
@@ -66,35 +65,6 @@ POINT_ROBOT = RobotIO(
              (Vector3Stamped, "goal_compass")),
     sensor_messages=_point_sensor_messages, command=(TwistStamped, "cmd_vel"), decode=decode_command, stamped=True,
     executed=(TwistStamped, "~/executed_cmd_vel"), executed_message=_point_executed)
-
-
-CARTPOLE_FAULT = "motor_efficiency"
-
-
-def efficiency_problem(value) -> str:
-    """Why ``value`` cannot be the cart motor's efficiency ("" if it can)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or not 0.0 <= value <= 1.0:
-        return f"{CARTPOLE_FAULT} must be a number in [0, 1], got {value!r}"
-    return ""
-
-
-def declare_cartpole_parameters(node) -> dict:
-    """The simulator's start-up parameters (``sim_parameters.START_UP``, the same for both robots) and the
-    cart-pole's constants; only the motor efficiency may change at run time."""
-    defaults = CartPoleConfig()
-    for name, (default, description) in START_UP.items():
-        node.declare_parameter(name, default, ParameterDescriptor(read_only=True, description=description))
-    for name in CARTPOLE_KEYS:
-        node.declare_parameter(name, getattr(defaults, name), ParameterDescriptor(
-            description="share of the commanded cart force the motor delivers; may change at run time")
-            if name == CARTPOLE_FAULT else ParameterDescriptor(read_only=True))
-    values = {name: node.get_parameter(name).value for name in (*START_UP, *CARTPOLE_KEYS)}
-    # start_up_problems also checks the point robot's compass fault, which the cart-pole has not: its healthy value.
-    problems = start_up_problems({**values, FAULT: 0.0}) + [p for p in [efficiency_problem(values[CARTPOLE_FAULT])] if p]
-    if problems:
-        raise ValueError("sim_bridge parameters: " + "; ".join(problems))
-    return values
 
 
 def _joint_state(world, t) -> tuple:

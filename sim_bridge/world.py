@@ -122,11 +122,6 @@ class WorldConfig:
 WORLD_KEYS = tuple(f.name for f in fields(WorldConfig))
 
 
-def physics_timestep() -> float:
-    """The physics step of models/point_robot.xml in seconds (its <option timestep>)."""
-    return model_timestep(MODEL_PATH)
-
-
 def observation_from_sensors(readings: Mapping[str, object]) -> np.ndarray:
     """Assemble the 9-vector of OBSERVATION_NAMES from raw sensor readings.
 

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from dpo_ros.config_files import config_interface_path
 from dpo_ros.core import LinearPolicy
 from dpo_ros.experiments.cartpole_factory import cartpole_factory_policy, linearised_step
 from dpo_ros.experiments.config import resolve_config
@@ -12,6 +13,7 @@ from dpo_ros.experiments.references import robot_policy_returns
 from dpo_ros.experiments.runner import run_seed, summarise
 from dpo_ros.experiments.setups import (CARTPOLE_FACTORY_POLICY_FILE, TASKS, load_factory_theta, robot_references,
                                         task_setup)
+from dpo_ros.interface import InterfaceError, load_interface
 from sim_bridge.cartpole_world import CartPoleWorld
 
 SMALL = ["batch.episodes=3", "batch.steps=60", "reference.episodes=3"]
@@ -75,17 +77,25 @@ def test_references_change_the_motor_efficiency_and_nothing_else():
 
 
 def test_the_learners_reward_model_is_the_worlds_reward_of_each_next_state_bit_for_bit():
-    cfg = config(*SMALL, "env.position_scale=0.7", "env.angle_scale=0.15")
-    setup = task_setup(cfg, 2)
+    # The learner's model is the interface's declared function (no simulator import); the world computes its own.
+    setup = task_setup(config(*SMALL, "env.start_angle=0.4", "env.start_position=1.5"), 2)
     batch = setup.collect(lambda states, episodes: setup.policy.act(setup.theta0, states), None).to_batch()
     modelled = setup.task_model.reward_fn(batch.states, batch.actions, batch.next_states)
     caught = np.abs(batch.next_states[:, 2]) > 0.8  # none here: a caught pole's next state is its new start
-    assert not caught.any()
+    assert not caught.any() and (batch.rewards == -1.0).any() and (batch.rewards > -1.0).any()  # the cap and below
     np.testing.assert_array_equal(modelled, batch.rewards)
 
 
-def test_the_point_robot_refuses_a_reward_model_it_has_not():
-    with pytest.raises(ValueError, match="cell or own"):
+def test_the_interfaces_declared_reward_scales_are_the_task_configs_world_scales():
+    # The world reads its reward's scales from env, the learner from the interface: changing one alone fails here.
+    cfg = config()
+    robot = load_interface(config_interface_path(cfg))
+    assert robot.reward.function == "saturated_quadratic" and robot.reward.cap == 1.0
+    assert robot.reward.scales == (cfg["env"]["position_scale"], 0.0, cfg["env"]["angle_scale"], 0.0)
+
+
+def test_the_point_robot_refuses_a_reward_model_its_interface_does_not_declare():
+    with pytest.raises(InterfaceError, match="point_robot.yaml: reward.function: expected a declared reward"):
         task_setup(resolve_config("robot-adaptation", "dpo", ["dpo.rewards=model"]), 0)
 
 

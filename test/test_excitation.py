@@ -86,7 +86,7 @@ class StubDPO:
 def make_loop(**settings):
     dpo = StubDPO(THETA0)
     excitation = Excitation(ExcitationConfig(**settings), dpo.config.max_step, THETA0.shape)
-    return AdaptationLoop(dpo, Guard(GuardConfig()), excitation), dpo
+    return AdaptationLoop(dpo, Guard(GuardConfig(min_evidence=1)), excitation), dpo
 
 
 def run(loop, plan):
@@ -114,9 +114,11 @@ def test_a_starved_batch_runs_an_antithetic_pair_returns_to_the_centre_then_upda
     assert size == 4 * len(orbit)  # ... on the starved batch, the pair's and the centre's new one
     assert loop.excitation.counts() == {"rounds": 1, "segments": 2, "spent": pytest.approx(-0.002), "cut": 0,
                                         "taken": 0}
-    # The guard saw only the starved batch: no design point became its anchor, none was judged by it.
-    np.testing.assert_array_equal(loop.guard.anchor_theta, THETA0)
-    assert len(loop.guard.anchor.means) == 1 and loop.guard.window.means == []
+    # The guard saw only the starved batch: no design point became its incumbent, none was judged by it; the
+    # round's update is its candidate, derived from the centre.
+    np.testing.assert_array_equal(loop.guard.incumbent, THETA0)
+    assert loop.guard.evidence.means == [pytest.approx(0.00125)] and loop.guard.counts["batches"] == 1
+    np.testing.assert_array_equal(loop.guard.trial, steps[3].theta)
 
 
 def test_every_deployed_theta_is_within_the_step_bound_of_the_one_before_or_an_executed_one():
@@ -137,7 +139,7 @@ def test_the_excitation_is_deterministic_a_pure_function_of_the_data():
     plans = [(orbit_batch(centre=0.001 * i), float(np.sin(i))) for i in range(25)]
     first = [s.theta.tobytes() for s in run(make_loop()[0], plans)]
     second = [s.theta.tobytes() for s in run(make_loop()[0], plans)]
-    assert first == second and len(set(first)) > 10
+    assert first == second and len(set(first)) >= 5
 
 
 def test_a_design_point_below_the_centre_by_more_than_the_budget_ends_the_round_at_once():
@@ -157,18 +159,26 @@ def test_the_better_point_of_a_pair_that_beats_the_centre_becomes_the_learners_t
     assert steps[-1].decision == "excite" and "taken" in steps[-1].reason
     np.testing.assert_array_equal(steps[-1].theta, steps[1].theta)  # the − point, executed already
     assert not loop.excitation.running and loop.excitation.taken == 1
-    loop.step(orbit, np.full(4, 2.0))  # from here on an ordinary θ: judged by the guard
-    assert loop.guard.window.means == [2.0]
+    np.testing.assert_array_equal(loop.guard.trial, steps[-1].theta)  # the guard's candidate ...
+    assert loop.step(orbit, np.full(4, 2.0)).decision == "promote"  # ... judged by it on its own batches
+    assert loop.guard.counts["candidates"] == 1  # no pooled update: the point taken is the guard's candidate
 
 
 def test_a_starved_theta_below_the_incumbent_by_more_than_the_budget_is_left_to_the_guard():
     loop, dpo = make_loop(budget=0.5)
     orbit = orbit_batch()
-    # round 1 around θ0 (starved, 1.0): its pair and centre at 1.0, then the update; the learned θ falls to −2
-    steps = run(loop, [(orbit, 1.0)] * 4 + [(orbit, -2.0)] * 3)
-    assert [s.decision for s in steps] == ["excite"] * 3 + ["update"] * 3 + ["rollback"]
-    assert loop.excitation.rounds == 1  # no round around the failing θ: the guard judged it and rolled back
-    np.testing.assert_array_equal(steps[-1].theta, THETA0)
+    # round 1 around θ0 (starved, 1.0): its pair and centre at 1.0, then the update: the guard's candidate
+    steps = run(loop, [(orbit, 1.0)] * 4)
+    assert [s.decision for s in steps] == ["excite"] * 3 + ["update"]
+    # The candidate's starved batch is 0.6 below the incumbent, too noisy for the guard's CUSUM to reject at
+    # once: no round around it (the budget), the trial walks on and stays the guard's to judge.
+    step = loop.step(orbit, 0.4 + np.array([-3.0, 3.0, -3.0, 3.0]))
+    assert step.decision == "update" and loop.excitation.rounds == 1
+    assert loop.guard.trial_batches == 1 and np.array_equal(loop.guard.trial, step.theta)
+    # A drop the CUSUM sees at once is a rollback to the incumbent, before excitation is asked.
+    step = loop.step(orbit, np.full(4, -2.0))
+    assert step.decision == "rollback" and loop.excitation.rounds == 1
+    np.testing.assert_array_equal(step.theta, THETA0)
 
 
 def test_a_rich_batch_never_excites():
@@ -183,13 +193,13 @@ def test_a_rich_batch_never_excites():
 def test_state_round_trip_mid_round_continues_identically():
     plans = [(orbit_batch(centre=0.001 * i), 0.3 * float(np.cos(i))) for i in range(12)]
     loop, _ = make_loop()
-    run(loop, plans[:5])
+    run(loop, plans[:2])
     assert loop.excitation.running
     resumed, dpo = make_loop()
     resumed.excitation.load_state_dict(json.loads(json.dumps(loop.excitation.state_dict())))
     resumed.guard.load_state_dict(json.loads(json.dumps(loop.guard.state_dict())))
     dpo.theta = loop.theta.copy()
-    assert ([s.theta.tobytes() for s in run(loop, plans[5:])] == [s.theta.tobytes() for s in run(resumed, plans[5:])])
+    assert ([s.theta.tobytes() for s in run(loop, plans[2:])] == [s.theta.tobytes() for s in run(resumed, plans[2:])])
 
 
 def test_pooled_batches_keep_their_episodes_apart():
@@ -254,10 +264,10 @@ def test_a_healthy_robot_never_excites_and_learns_exactly_as_without_excitation(
     for enabled in (True, False):
         config = resolve_config("robot-adaptation", "dpo", ["env.compass_offset_deg=0", "batch.mode=continuous",
                                                             "reference.episodes=2", f"excitation.enabled={enabled}"])
-        config["iterations"] = 3
+        config["iterations"] = 5  # the guard's first candidate after min_evidence (3) batches of θ0
         runs[enabled] = run_seed(config, 100)
     assert runs[True]["excitation"]["rounds"] == 0 and runs[False]["excitation"] is None
-    assert runs[True]["thetas"] == runs[False]["thetas"] and runs[True]["thetas"][1] != runs[True]["thetas"][0]
+    assert runs[True]["thetas"] == runs[False]["thetas"] and runs[True]["thetas"][3] != runs[True]["thetas"][0]
 
 
 def test_a_refused_design_point_ends_the_round_and_the_theta_in_force_runs_on_as_an_ordinary_policy():

@@ -1,5 +1,6 @@
 """The pure modules under the nodes (no ROS process): decoders, the wire guard, the learner's buffers, push and
 progress, the simulator's command hold and parameters, the controller's record of executed θ."""
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -12,7 +13,7 @@ from dpo_ros.adaptation.guard import Guard, GuardConfig
 from dpo_ros.nodes.command_hold import CommandHold
 from dpo_ros.nodes.learner_progress import LearnerProgress
 from dpo_ros.nodes.run_store import RunStore
-from dpo_ros.nodes.sim_parameters import START_UP, fault_problem, start_up_problems
+from sim_bridge.parameters import START_UP, fault_problem, start_up_problems
 from dpo_ros.nodes.step_buffers import StepBuffers
 from dpo_ros.nodes.theta_push import ThetaPush
 from dpo_ros.nodes.theta_validation import ExecutedThetas, executed_versions, validate_theta
@@ -41,7 +42,7 @@ def reward_msg(step, reward=0.5, episode=2.0, in_episode=3.0, nanosec_offset=0):
 ])
 def test_a_transition_that_no_controller_sends_is_malformed(data, words):
     with pytest.raises(MalformedMessage, match=None) as err:
-        decode_transition(data)
+        decode_transition(data, 9, 2)
     assert words in str(err.value)
 
 
@@ -92,7 +93,8 @@ def guard_with_clock():
 def test_the_guard_uses_only_what_the_configured_publisher_sent_and_decodes():
     refusals, log, _ = guard_with_clock()
     used = []
-    callback = refusals.guarded("transitions", "/controller", decode_transition, used.append, "feeds the learner")
+    callback = refusals.guarded("transitions", "/controller", lambda d: decode_transition(d, 9, 2), used.append,
+                                "feeds the learner")
     good = encode_transition(5, 1, np.zeros(9), np.zeros(2))
     for msg, source in ((good, "/intruder"), (good, None), ([1.0, 2.0, 3.0], "/controller"),
                         (Undecodable("truncated"), "/controller"), (good, "/controller")):
@@ -243,33 +245,35 @@ def progress_of(tmp_path, agent, returns=(1.0, 1.0)):
 
 
 def test_a_refused_rollback_undoes_theta_and_leaves_the_guard_measuring_the_theta_in_force(tmp_path):
-    anchor, candidate = np.zeros((2, 9)), np.full((2, 9), 3.0)
-    agent = Agent(anchor)
+    incumbent, candidate = np.zeros((2, 9)), np.full((2, 9), 3.0)
+    agent = Agent(incumbent)
     guard = agent.loop.guard
-    guard.observe(anchor, np.array([3.9, 4.1]))  # the first batch: the anchor's
+    for _ in range(guard.config.min_evidence):
+        verdict = guard.observe(incumbent, np.array([3.9, 4.1]))  # the incumbent's batches
+    assert verdict.action == "derive"
+    guard.deploy(candidate)
     agent.dpo.theta = candidate.copy()
-    for mean in (1.0, 1.1):
-        assert guard.observe(candidate, np.array([mean - 0.1, mean + 0.1])).action == "learn"
     verdict = guard.observe(candidate, np.array([0.9, 1.1]))
-    assert verdict.action == "rollback" and guard.refresh
+    assert verdict.decision == "rollback" and np.array_equal(verdict.theta, incumbent)
     agent.dpo.theta = verdict.theta.copy()  # what AdaptationLoop.step does on a rollback
     progress = progress_of(tmp_path, agent)
     step = Step(verdict.theta, "rollback", verdict.reason, None)
     progress.record(None, step, candidate, verdict.theta, False, "theta step 3 exceeds max_theta_step 1", 0.1, 1.0)
     assert np.array_equal(agent.theta, candidate) and agent.theta is not candidate  # the robot runs the candidate
-    assert not guard.refresh and guard.refused == 1  # its next batch is not the anchor's own
-    assert "1 deployment(s) refused, last: theta step 3" in guard.status()
+    assert guard.counts["refused"] == 1 and guard.trial is None  # its next batch is nobody's evidence
+    assert "1 deployment(s) refused" in guard.status()
     assert progress.version == 0 and progress.iteration == 1
     record = RunStore(tmp_path).root / "thetas" / "0000.json"
     assert "the controller refused this rollback: theta step 3" in record.read_text()
     state = RunStore(tmp_path).load_state()
-    assert state["guard"]["refused"] == 1 and not state["guard"]["refresh"] and state["theta"] == candidate.tolist()
-    resumed = Agent(anchor)
+    assert state["guard"]["counts"]["refused"] == 1 and state["theta"] == candidate.tolist()
+    resumed = Agent(incumbent)
     progress_of(tmp_path, resumed)
-    assert resumed.loop.guard.refused == 1 and np.array_equal(resumed.theta, candidate)
-    anchor_batches = len(guard.anchor.means)
-    guard.observe(candidate, np.array([0.9, 1.1]))  # the candidate's batch: not added to the anchor's evidence
-    assert len(guard.anchor.means) == anchor_batches
+    assert resumed.loop.guard.counts["refused"] == 1 and np.array_equal(resumed.theta, candidate)
+    assert resumed.loop.batches == 1  # the run's length counts on from the iterations done
+    incumbent_batches = len(guard.evidence)
+    assert guard.observe(candidate, np.array([0.9, 1.1])).decision == "rollback"  # the candidate's batch ...
+    assert len(guard.evidence) == incumbent_batches  # ... is not added to the incumbent's evidence
 
 
 def test_an_accepted_theta_is_a_new_version_and_an_unchanged_one_changes_nothing(tmp_path):
@@ -296,9 +300,10 @@ def test_the_first_announcement_of_a_version_is_its_theta_and_a_segment_of_anoth
 def test_the_loop_hands_a_refusal_to_the_guard_and_takes_the_theta_in_force():
     agent = Agent(np.ones((2, 9)))
     in_force = np.zeros((2, 9))
-    agent.loop.guard.refresh = True
+    agent.loop.guard.deploy(np.full((2, 9), 2.0))  # a candidate the controller then refuses
     agent.loop.deployment_refused(in_force, "no")
-    assert np.array_equal(agent.theta, in_force) and agent.theta is not in_force and not agent.loop.guard.refresh
+    assert np.array_equal(agent.theta, in_force) and agent.theta is not in_force
+    assert agent.loop.guard.trial is None and agent.loop.guard.counts["refused"] == 1
     Agent(np.ones((2, 9)), guard=False).loop.deployment_refused(in_force, "no")  # no guard: θ only
 
 
@@ -360,11 +365,11 @@ def test_executed_thetas_recognise_exactly_the_bits_of_a_version_run():
 
 # -- boundaries the mutation run found untested ------------------------------------------
 def test_the_first_step_and_version_zero_decode():
-    assert decode_transition(encode_transition(0, 0, np.zeros(9), np.zeros(2)))[:2] == (0, 0)
+    assert decode_transition(encode_transition(0, 0, np.zeros(9), np.zeros(2)), 9, 2)[:2] == (0, 0)
     assert decode_reward(reward_msg(0, 0.0, 0.0, 0.0), DT) == (0, 0.0, 0, 0)
     assert decode_policy_update(encode_policy_update(0, np.zeros(18)), 18)[0] == 0
     with pytest.raises(MalformedMessage, match="transition contains NaN"):
-        decode_transition([1.0, 0.0] + [float("nan")] * 11)
+        decode_transition([1.0, 0.0] + [float("nan")] * 11, 9, 2)
 
 
 def test_a_malformed_message_is_logged_with_its_noun_and_reason_and_the_log_period_counts_from_the_last_line():
@@ -398,3 +403,31 @@ def test_the_timeout_is_a_bound_the_robot_may_reach_and_not_pass():
     assert hold.offer(0, np.array([0.2, 0.2]), now=10.0)  # the first command answers step 0
     assert np.array_equal(hold.current(10.5), [0.2, 0.2]) and hold.stopped is False
     assert np.array_equal(hold.current(10.5001), [0.0, 0.0])
+
+
+def test_references_without_a_simulator_come_from_the_first_batch():
+    from dpo_ros.nodes.learner_progress import first_batch_references
+
+    refs = first_batch_references(np.array([1.0, 2.0, 3.0, 6.0]), {})
+    assert refs["postfault_return"] == 3.0 and refs["postfault_se"] == pytest.approx(np.std([1, 2, 3, 6], ddof=1) / 2)
+    assert (refs["prefault_return"], refs["prefault_se"]) == (refs["postfault_return"], refs["postfault_se"])
+    given = first_batch_references(np.array([1.0, 2.0, 3.0, 6.0]), {"prefault_return": 4.5, "prefault_se": 0.1})
+    assert (given["prefault_return"], given["prefault_se"], given["postfault_return"]) == (4.5, 0.1, 3.0)
+    assert first_batch_references(np.array([2.0]), {})["postfault_return"] == 2.0
+
+
+def test_a_learner_without_references_takes_them_from_its_first_batch(tmp_path):
+    agent = Agent(np.zeros((2, 9)), guard=False)
+    progress = progress_of(tmp_path, agent, returns=(1.0, 3.0))
+    assert progress.references() is None  # no references.json: nothing until θ0's first batch is in
+    step = Step(np.zeros((2, 9)), "update", "", None)
+    progress.record(None, step, np.zeros((2, 9)), np.zeros((2, 9)), False, "unchanged", 0.1, 1.0)
+    assert progress.references()["postfault_return"] == 2.0
+    assert json.loads((tmp_path / "references.json").read_text()) == progress.references()
+    assert progress_of(tmp_path, Agent(np.zeros((2, 9)), guard=False)).references() == progress.references()
+    written = tmp_path / "given"
+    written.mkdir()
+    (written / "references.json").write_text(json.dumps({"prefault_return": 5.0, "postfault_return": 1.0}))
+    given = progress_of(written, Agent(np.zeros((2, 9)), guard=False))
+    given.record(None, step, np.zeros((2, 9)), np.zeros((2, 9)), False, "unchanged", 0.1, 1.0)
+    assert given.references() == {"prefault_return": 5.0, "postfault_return": 1.0}  # bringup's offline ones win

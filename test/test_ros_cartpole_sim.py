@@ -4,6 +4,8 @@ the step they follow; the same reward, hold and reset protocol as the point robo
 Run inside ``unshare -n`` like every ROS test."""
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -13,7 +15,7 @@ from std_srvs.srv import Trigger
 
 from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS
 from ros_harness import call, new_domain, probe_node, start, stop
-from sim_bridge.cartpole_world import CartPoleWorld
+from sim_bridge.cartpole_world import NEWTONS_PER_COMMAND, CartPoleWorld
 from sim_bridge.robot_io import decode_effort_command, effort_command
 
 DT_NS = 20_000_000
@@ -119,3 +121,14 @@ def test_malformed_effort_commands_are_refused(data, message):
 def test_an_effort_command_is_force_over_ten_newtons():
     step, action = decode_effort_command(effort_command(-3.0), DT_NS)
     assert step is None and action.tolist() == [-0.3]
+
+
+@settings(max_examples=2000, deadline=None)
+@given(st.floats(-1.0, 1.0))
+def test_a_command_sent_in_newtons_drives_the_world_with_the_force_the_offline_world_computes(action):
+    # The controller sends action × 10 N; the node hands the world that force / 10 N, which the world multiplies by
+    # 10 N again: the force must be the one the offline world computes from the action itself, bit for bit (the
+    # action itself may differ in its last bit: lockstep equals offline because the world's control is the force).
+    sent = float(np.float64(action) * NEWTONS_PER_COMMAND)
+    _, received = decode_effort_command(effort_command(sent), DT_NS)
+    assert float(received[0] * NEWTONS_PER_COMMAND) == sent

@@ -32,7 +32,8 @@ from ros_harness import (PATIENCE_S, ROOT, Diagnostics, call, child, children_of
                          read_to_first_iteration, ros_env, start, start_active_controller, stop)
 
 DT_NS = 20_000_000
-SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1"]
+# guard.min_evidence=1: the guard's first candidate after one batch, so θ moves within these short runs
+SMALL = ["batch.episodes=2", "batch.steps=40", "reference.episodes=1", "guard.min_evidence=1"]
 
 
 def offline_run(iterations, seed=0, sets=SMALL):
@@ -77,12 +78,14 @@ def check_bag(out, run_audit):
     from rosbags.rosbag2 import Reader
 
     from dpo_ros.bag_audit import audit_bag
-    from dpo_ros.nodes.recorder import TOPICS
+    from dpo_ros.config_files import task_interface_path
+    from dpo_ros.interface import load_interface
+    from dpo_ros.nodes.recorder import recorded_topics
 
     with Reader(out / "bag") as reader:
         assert "storage_identifier: mcap" in (out / "bag" / "metadata.yaml").read_text()
         counts = {c.topic: c.msgcount for c in reader.connections}
-        assert set(counts) == set(TOPICS)
+        assert set(counts) == set(recorded_topics(load_interface(task_interface_path())))
         imu_stamps = {m.header.stamp.nanosec + 10**9 * m.header.stamp.sec for m in bag_messages(reader, "/imu")}
         commands, executed_stamps = ({m.header.stamp.nanosec + 10**9 * m.header.stamp.sec
                                       for m in bag_messages(reader, topic)}
@@ -137,19 +140,19 @@ def plant_foreign_command(bag, planted):
 
 
 def test_lockstep_with_a_mid_run_fault_and_rollbacks_is_the_offline_theta_sequence(tmp_path):
-    # A guard this jumpy rolls back at iterations 2 and 4 (offline, seed 0), the fault appears with batch 2:
-    # the sim's schedule and the learner's rollbacks must give the offline run's θ file byte for byte.
+    # A guard this jumpy returns to the incumbent at iterations 3 and 5 (offline, seed 0), the fault appears
+    # with batch 2: the sim's schedule and the learner's rollbacks must give the offline run's θ file byte for byte.
     # Excitation off: 40-step batches count as starved, and its rounds would take the guard's batches
     # (test_ros_excitation.py runs both).
-    sets = SMALL + ["env.fault_at_iteration=2", "guard.window=1", "guard.long_window=1", "guard.z=0.01",
-                    "guard.rollback_z=0.01", "guard.max_rollbacks=50", "excitation.enabled=false"]
+    sets = SMALL + ["env.fault_at_iteration=2", "guard.cusum_h=0.01", "guard.drop=0.0001", "guard.max_hold=1",
+                    "guard.max_candidate_batches=1", "excitation.enabled=false"]
     out = tmp_path / "run"
-    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "5", "--out", str(out),
+    args = [sys.executable, "-m", "dpo_ros.bringup", "robot-adaptation", "--iterations", "7", "--out", str(out),
             "--domain-id", str(new_domain()), *[a for s in sets for a in ("--set", s)]]
     done = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert done.stdout.count("(rollback)") == 2
-    thetas, returns, _ = offline_run(5, sets=sets)
+    thetas, returns, _ = offline_run(7, sets=sets)
     assert json.loads((out / "thetas_seed0.json").read_text()) == thetas
     summary = json.loads((out / "summary.json").read_text())
     assert summary["curves"]["return"] == [returns] and summary["summary"]["rollbacks"] == 2
@@ -205,21 +208,29 @@ def test_realtime_continuous_run_learns_from_unbroken_windows_of_one_policy_vers
     assert "command latency over the run: median" in (out / "logs" / "sim_bridge.log").read_text()
 
 
-def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
+def start_lockstep_nodes(tmp_path, iterations, procs, managed=MANAGED):
+    """A stored run's nodes started as bringup starts them (recorder, controller, sim, learner) into ``procs`` (the
+    caller stops them, also when a start fails), each of ``managed`` brought up before the next starts: (run
+    directory, domain, commands, environment, logs)."""
     out, domain = tmp_path / "run", new_domain()
     config = resolve_config("robot-adaptation", "dpo", SMALL)
-    config.update(iterations=3, seed=0)
+    config.update(iterations=iterations, seed=0)
     RunStore(out).save_config(config)
     commands = node_commands(config, out, "lockstep", 1.0)
     env = ros_env(domain)
     logs = {name: open(tmp_path / f"{name}.log", "ab") for name in commands}
+    for name in commands:  # bringup's order: the controller active before the sim starts
+        procs[name] = subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
+        if name in managed:
+            with session(domain, "test_lifecycle_manager") as manager:
+                bring_up(manager, [f"/{name}"], timeout=PATIENCE_S)
+    return out, domain, commands, env, logs
+
+
+def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
     procs = {}
     try:
-        for name in commands:  # bringup's order: the controller active before the sim starts
-            procs[name] = subprocess.Popen(commands[name], env=env, stdout=logs[name], stderr=subprocess.STDOUT)
-            if name in MANAGED:
-                with session(domain, "test_lifecycle_manager") as manager:
-                    bring_up(manager, [f"/{name}"], timeout=PATIENCE_S)
+        out, domain, commands, env, logs = start_lockstep_nodes(tmp_path, 3, procs)
         # Kill the learner in the middle of the second batch: one of its episodes stored, one not yet.
         deadline = time.monotonic() + 120
         while not list((out / "batches" / "0001").glob("episode_*.npz")):
@@ -239,6 +250,33 @@ def test_killed_learner_resumes_without_losing_or_repeating_a_batch(tmp_path):
     # each batch stored exactly its two episodes, numbered in order
     stored = [(it, ep) for it, ep, _ in RunStore(out).all_episodes()]
     assert stored == [(0, 0), (0, 1), (1, 2), (1, 3), (2, 4), (2, 5)]
+
+
+def test_a_learner_activated_late_loses_no_episode(tmp_path):
+    """Configured, not yet active, while the simulator holds at the end of its first episode (as when a lost
+    configure response is sent again 5 s later): the learner waits — the run is the offline one, bit for bit.
+    Before, an inactive learner paused: it released the held world and dropped the episode."""
+    from std_msgs.msg import Header
+    from lifecycle_msgs.msg import Transition
+
+    from dpo_ros.lifecycle_manager import change_state
+
+    procs = {}
+    try:
+        out, domain, *_ = start_lockstep_nodes(tmp_path, 2, procs, managed=("controller",))
+        with probe_node(domain) as (node, spin_until):
+            holds = []
+            node.create_subscription(Header, "sim_bridge/holding", holds.append, STREAM_QOS)
+            with session(domain, "test_lifecycle_manager") as manager:
+                change_state(manager, "/learner", Transition.TRANSITION_CONFIGURE, PATIENCE_S)
+            assert spin_until(lambda: len(holds) >= 30), "the simulator never held"  # ≥ 3 s held, configured
+            with session(domain, "test_lifecycle_manager") as manager:
+                change_state(manager, "/learner", Transition.TRANSITION_ACTIVATE, PATIENCE_S)
+        assert procs["learner"].wait(180) == 0
+    finally:
+        stop(*procs.values())
+    assert json.loads((out / "thetas_seed0.json").read_text()) == offline_run(2)[0]
+    assert [(it, ep) for it, ep, _ in RunStore(out).all_episodes()] == [(0, 0), (0, 1), (1, 2), (1, 3)]
 
 
 def set_theta(node, spin_until, values):
@@ -595,7 +633,7 @@ def test_a_run_whose_whole_graph_was_killed_goes_on_when_bringup_is_started_agai
     assert summary["audit"]["mismatches"] == 0 and summary["summary"]["random_actions"] == 0
     assert summary["audit"]["commands_checked"] == 5 * 2 * 40
     thetas = json.loads((out / "thetas_seed0.json").read_text())
-    assert len(thetas) == 6 and thetas[:3] == offline_run(2)[0]  # the part before the kill is the offline run's
+    assert len(thetas) == 6 and thetas[:3] == offline_run(5)[0][:3]  # the part before the kill is the offline run's
 
 
 def test_bringup_refuses_a_domain_with_nodes_of_the_same_names(tmp_path, capsys, monkeypatch):
@@ -656,29 +694,30 @@ def test_bringup_exits_non_zero_with_what_a_stalled_run_waits_for(tmp_path):
     assert error.message.startswith("stalled: waited") and "for ~/reset or ~/proceed (from the learner)" in error.message
 
 
-def run_bringup_beside(args, probe_domain, act, timeout=240):
+def run_bringup_beside(args, probe_domain, act, timeout=240, hold="dpo_ros.nodes.learner"):
     """Run bringup while another node plays on its domain: ``act(node)`` returns (step, ready); step() is called
     every probe spin. The other node exists before bringup starts any node, and once the first iteration is
-    done the world is held (the learner stopped, so the simulator waits at the end of the episode) until
-    ready(), i.e. until the other node's endpoints are matched: the rest of the run happens with it in place,
-    however long discovery takes (the run's --wait-timeout must be 0). A stopped process takes no part in
-    discovery, so the learner, which none of the other node's topics need, is the one held."""
+    done the world is held (the process ``hold`` stopped) until ready(), i.e. until the other node's endpoints
+    are matched: the rest of the run happens with it in place, however long discovery takes (the run's
+    --wait-timeout must be 0). A stopped process takes no part in discovery, so by default the learner, which
+    none of the other node's topics need, is the one held (the simulator then waits at the end of the episode);
+    when the learner is the reader to match, hold the simulator (``sim_bridge.node``) instead."""
     bringup = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
-    learner = None
+    held = None
     try:
         with probe_node(probe_domain, "intruder") as (node, spin_until):
             step, ready = act(node)
             lines = read_to_first_iteration(bringup)
-            learner = child(bringup.pid, "dpo_ros.nodes.learner")
-            os.kill(learner, signal.SIGSTOP)
+            held = child(bringup.pid, hold)
+            os.kill(held, signal.SIGSTOP)
             assert spin_until(lambda: (step() or ready()) or bringup.poll() is not None), "never matched"
-            os.kill(learner, signal.SIGCONT)
+            os.kill(held, signal.SIGCONT)
             spin_until(lambda: step() or bringup.poll() is not None, timeout)
         output = "".join(lines) + bringup.communicate(timeout=60)[0]
     finally:
-        if learner is not None:
+        if held is not None:
             with contextlib.suppress(ProcessLookupError):
-                os.kill(learner, signal.SIGCONT)
+                os.kill(held, signal.SIGCONT)
         bringup.kill()
     return bringup.returncode, output
 

@@ -1,7 +1,7 @@
 # Cart-pole adaptation: the LQR factory policy after the cart motor loses 40 % of its force (issue 23 §3).
 # Every key can be overridden with --set section.key=value.
 task: cartpole-adaptation
-interface: config/interfaces/cartpole.yaml  # the robot interface the ROS nodes read (offline runs do not need it)
+interface: interfaces/cartpole.yaml  # the robot as the nodes see it (docs/robots.md)
 iterations: 100
 env:                      # sim_bridge.cartpole_world.CartPoleConfig
   frame_skip: 10          # 10 × 2 ms physics steps per control step (50 Hz, the benchmark's 20 ms)
@@ -33,7 +33,7 @@ dpo:
   # an action with its state's luck and every update weakened the gains (tuning seed 100). The linear model
   # corrects each fictitious sample by A (s̃ − s); A is the factory derivation's (it is the physics, which
   # the fault leaves alone: the fault is in B), not estimated, because closed-loop data of a linear policy
-  # cannot tell A from B (a = θ s). The reward is the world's own function of the next state.
+  # cannot tell A from B (a = θ s). The reward is the interface's declared function of the next state.
   projection: exact
   alpha: 0.005            # step size of the Adam projection (projection: adam)
   lam: 0.01               # the pull toward the old θ
@@ -51,19 +51,23 @@ dpo:
   projection_steps: 1000
   projection_patience: 100
   projection_targets: shifted  # the cell's mean action moves to the δ-MDP's choice, the gains stay
-  rewards: model          # R(s̃′): sim_bridge.cartpole_world.balance_reward of the fictitious next state
+  rewards: model          # R(s̃′): the interface's declared reward function of the fictitious next state
   predict: true
   max_step: 1.0           # largest |θ'_ij − θ_ij| of one update, the controller's max_theta_step
-guard:                    # dpo_ros/adaptation/guard.py
+guard:                    # dpo_ros/adaptation/guard.py: the incumbent guard, the point robot's settings
   enabled: true
-  window: 3
-  long_window: 10
-  z: 2.0
-  rollback_z: 2.0
-  max_rollbacks: 2
-  hold_batches: 10
-  resume_z: 4.0
-  model_check: false
+  drop: 0.05              # the per-batch-mean drop its one-sided CUSUM is sized for ...
+  cusum_h: 4.0            # ... and its threshold, in per-batch standard errors
+  promote_z: 1.5          # a candidate is promoted when its lower bound, this many SE of the difference ...
+  margin: 0.0             # ... below its mean gain over the incumbent, clears this ...
+  remeasure: 3            # ... then re-measured on this many fresh batches ...
+  confirm_z: 1.0          # ... whose mean, less this many SE of the difference, must reach the incumbent's
+  max_candidate_batches: 20  # a trial neither rejected nor promoted after this many batches expires
+  step_batches: 1         # batches each θ of a trial runs before the trial's next θ is derived from it
+  min_evidence: 3         # incumbent batches before a candidate is judged against it
+  max_hold: 16            # incumbent batches after a failed candidate: 1, 2, 4, … up to this
+  change_z: 4.0           # the incumbent's newest batch this far below its earlier: conditions changed
+  model_check: false      # also refuse a θ' the δ-MDP predicts worse than θ
 excitation:               # dpo_ros/adaptation/excitation.py
   enabled: true
   min_level: 0.2

@@ -34,6 +34,8 @@ class Scale:
     test_episodes: int | None = None    # Double Integrator final-policy episodes (None: the reference's 400 k)
 
 
+# the guard's first candidate after one batch: 3 iterations still update and calibrate
+ROBOT_SMOKE = ["batch.episodes=2", "batch.steps=40", "reference.episodes=2", "guard.min_evidence=1"]
 SCALES = {
     "full": Scale(seeds={"minigolf": 10, "double-integrator": 5, "robot-adaptation": 10, "cartpole-adaptation": 10},
                   iterations={"minigolf": None, "double-integrator": None, "robot-adaptation": None,
@@ -41,8 +43,7 @@ SCALES = {
     "smoke": Scale(seeds={"minigolf": 2, "double-integrator": 2, "robot-adaptation": 2, "cartpole-adaptation": 2},
                    iterations={"minigolf": 3, "double-integrator": 3, "robot-adaptation": 3, "cartpole-adaptation": 3},
                    sets={"minigolf": ["batch.episodes=40"], "double-integrator": ["batch.episodes=20"],
-                         "robot-adaptation": ["batch.episodes=2", "batch.steps=40", "reference.episodes=2"],
-                         "cartpole-adaptation": ["batch.episodes=2", "batch.steps=40", "reference.episodes=2"]},
+                         "robot-adaptation": ROBOT_SMOKE, "cartpole-adaptation": ROBOT_SMOKE},
                    test_episodes=2000),
 }
 

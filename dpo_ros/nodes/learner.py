@@ -14,7 +14,12 @@ no batch is counted and nothing is pushed — the robot goes on under the θ in
 force and the learner keeps releasing the simulator; an update already
 computed waits for reactivation. ``/diagnostics`` at 1 Hz (``health``).
 It takes ``transitions`` and ``policy_updates`` from ``controller_node`` only
-and ``reward`` from ``sim_node`` only, decoded or refused (``wire_guard``).
+and the robot interface's reward topic from its publishers (or ``sim_node``, when set) only, decoded or refused
+(``wire_guard``); the simulator's reset and proceed services are the interface's ``episodes``.
+
+In shadow mode (``--shadow`` or the parameter ``shadow``) every update is computed and published on
+``/learner/proposals`` with the guard's verdict (``shadow``), and nothing is pushed: the robot runs the θ it
+started with, and the learner goes on from it.
 
 Everything is persisted as it happens (``learner_progress``); a restarted
 learner resumes from its run directory, sent what it missed by the
@@ -30,27 +35,26 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from sim_bridge.world import WorldConfig
-
-from ..experiments.agents import DPOAgent
-from ..experiments.recovery import recovery_text
-from ..experiments.setups import task_setup
-from ..tasks.robot import task_world
-from ..tasks.rollout import Rollout
+from ..interface.reward import RewardReader
+from ..learning.agent import DPOAgent
+from ..learning.recovery import recovery_text
+from ..learning.robot_task import interface_setup
+from ..learning.rollout import Rollout
 from .episode_assembly import rollout_arrays
 from .finish import finish_run
 from .health import learner_health
-from .learner_parameters import declare_learner_parameters, run_config
+from .learner_parameters import declare_learner_parameters, robot_interface, run_config
 from .learner_progress import LearnerProgress
 from .publisher_identity import IdentifiedSubscription
-from .ros_common import DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, diagnostic_array, spin_main
+from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, diagnostic_array, qos_named,
+                         spin_main)
+from .shadow import REASON as SHADOW_REASON, proposal_text
 from .step_buffers import StepBuffers
 from .theta_push import ThetaPush
 from .wire import decode_policy_update, decode_reward, decode_transition
@@ -61,7 +65,7 @@ DRAIN_PERIOD_S = 0.02  # the hidden readers' fallback drain: the learner is off 
 UPDATE_NICENESS = 10
 SERVICE_TYPES = {"reset": Trigger, "proceed": Trigger, "get_parameters": GetParameters,
                  "set_parameters": SetParameters}
-NOTES = {"rollback": "  (rollback)", "hold": "  (holding)", "excite": "  (excitation)"}
+NOTES = {"rollback": "  (rollback)", "excite": "  (excitation)"}
 
 
 class Learner(LifecycleNode):
@@ -70,29 +74,40 @@ class Learner(LifecycleNode):
         declare_learner_parameters(self, options.run_dir or "")
         value = lambda name: self.get_parameter(name).value  # noqa: E731
         store, self.config = run_config(self)
+        self.shadow = bool(options.shadow or value("shadow"))
         b = self.config["batch"]
         self.episodic, self.held = b["mode"] == "episodic", b["mode"] == "episodic" or value("sim_holds")
         self.segments_per_batch = int(b["episodes"]) if self.episodic else 1
         self.segment_steps = int(b["steps"]) * (1 if self.episodic else int(b["episodes"]))
-        self.setup = task_setup(self.config, int(self.config["seed"]))
+        self.robot = robot_interface(self, self.config)
+        self.setup = interface_setup(self.config, self.robot)
         self._load(store)
-        self.dt_ns = WorldConfig.from_dict(task_world(self.config)).control_period_ns
-        self.controller, self.sim = f"/{value('controller_node')}", f"/{value('sim_node')}"
+        dt = self.get_parameter_or("dt").value
+        self.dt_ns = self.robot.timing.control_period_ns if dt is None else int(round(dt * 1e9))
+        self.controller, sim = f"/{value('controller_node')}", value("sim_node")
+        self.reward = RewardReader(self.robot)
+        self.rewarders = (f"/{sim}",) if sim else tuple(f"/{n}" for n in self.robot.publishers[self.reward.topic])
+        episodes = self.robot.episodes
         self.refusals = Refusals(self.get_logger().error)
-        self.service_names = {name: f"/{value(node)}/{name}" for name, node in (
-            ("reset", "sim_node"), ("proceed", "sim_node"), ("set_parameters", "controller_node"),
-            ("get_parameters", "controller_node"))}
+        self.service_names = {name: f"{self.controller}/{name}" for name in ("get_parameters", "set_parameters")}
+        for name, service in (("reset", episodes.reset), ("proceed", episodes.proceed)):
+            if sim or service:
+                self.service_names[name] = f"/{sim}/{name}" if sim else f"/{service}"
+        release = "reset" if self.episodic else "proceed"
+        if self.held and release not in self.service_names:
+            raise ValueError(f"batches the simulator holds are released by its {release} service: the interface "
+                             f"{self.robot.path} declares no episodes.{release}")
         # Realtime, the updates yield the cores to the control loop (the robot moves meanwhile); in lockstep the
         # world waits for them, so they run at full priority (niced, they took 2.9× as long under a load of 6).
         niceness = 0 if value("sim_holds") else UPDATE_NICENESS
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dpo_update", initializer=lambda:
                                        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), niceness))
-        self._references = self.pool.submit(self.progress.references)  # offline sim runs, off the executor
         self.buffers, self.pending, self.phase = StepBuffers(), None, "unconfigured"
-        self.active = self.paused = False
+        self.active = self.paused = self.started = False  # started: active once since configured
         self.exit_code, self.finished, self.stale, self.released, self.computed = 0, False, 0, -1, None
         self.rejected, self.update_seconds, self.settle_seconds = None, None, value("settle_seconds")
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.pub_proposals = self.create_publisher(String, "~/proposals", LATCHED_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=Clock(clock_type=ClockType.STEADY_TIME))
         p = self.progress
         self.get_logger().info(f"run {store.root}: iteration {p.iteration}/{self.config['iterations']}, policy "
@@ -106,13 +121,15 @@ class Learner(LifecycleNode):
     # -- lifecycle --------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         b, size = self.buffers, self.agent.theta.size
+        actions, observations = self.agent.theta.shape
         self.wire = [IdentifiedSubscription(self, msg_type, topic, qos, self.refusals.guarded(
             topic, publisher, decode, use, "feeds the learner"), drain_period_s=DRAIN_PERIOD_S)
             for msg_type, topic, qos, publisher, decode, use in (
-                (Float64MultiArray, "transitions", HISTORY_QOS, self.controller, lambda m: decode_transition(m.data),
+                (Float64MultiArray, "transitions", HISTORY_QOS, self.controller,
+                 lambda m: decode_transition(m.data, observations, actions),
                  lambda t: b.add_transition(*t)),
-                (Vector3Stamped, "reward", HISTORY_QOS, self.sim, lambda m: decode_reward(m, self.dt_ns),
-                 lambda r: b.add_reward(*r)),
+                (self.reward.cls, self.reward.topic, qos_named(self.robot.timing.qos["reward"]), self.rewarders,
+                 lambda m: decode_reward(m, self.dt_ns, self.reward), lambda r: b.add_reward(*r)),
                 (Float64MultiArray, "policy_updates", LATCHED_QOS, self.controller,
                  lambda m: decode_policy_update(m.data, size), lambda v: self.progress.add_version(*v)))]
         # Service calls are asynchronous and polled by the tick: the single-threaded executor never blocks.
@@ -132,11 +149,11 @@ class Learner(LifecycleNode):
         self.pool.submit(lambda: None).result()  # an update in flight ends; it is dropped with the rest
         self._load(self.progress.store)
         self.phase, self.pending, self.computed, self.buffers = "unconfigured", None, None, StepBuffers()
-        self.paused = False
+        self.paused = self.started = False
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.active = True  # the tick resumes a paused run
+        self.active = self.started = True  # the tick resumes a paused run
         self.get_logger().info(f"active: learning from iteration {self.progress.iteration}")
         return TransitionCallbackReturn.SUCCESS
 
@@ -160,6 +177,8 @@ class Learner(LifecycleNode):
             return
         if self.pending is not None and not self.pending.done():
             return
+        if not self.active and not self.started:
+            return  # configured, never active yet: the world holds for it and nothing it sent is dropped
         if not self.active and self.phase in ("collecting", "paused", "updating"):
             self._pause()
         elif self.paused and self.phase in ("collecting", "paused"):  # a release may have been under way
@@ -260,6 +279,13 @@ class Learner(LifecycleNode):
     def _finish_update(self) -> None:
         self.update_seconds, self.pending = self.pending.result(), None
         self.proposed = self.agent.theta.copy()
+        if self.shadow:
+            p, step = self.progress, self.agent.last_step
+            self.pub_proposals.publish(String(data=proposal_text(
+                p.iteration, p.version, step.decision, step.reason, float(np.mean(self.setup.returns(self.rollout))),
+                self.theta_before, self.proposed)))
+            self._record(accepted=False, reason=SHADOW_REASON)
+            return
         if np.array_equal(self.proposed, self.theta_before):
             self._record(accepted=False, reason="unchanged: the update kept θ, nothing to push")
             return
@@ -276,27 +302,25 @@ class Learner(LifecycleNode):
         p, step = self.progress, self.agent.last_step
         changed = not np.array_equal(self.proposed, self.theta_before)
         p.record(self.rollout, step, self.theta_before, self.proposed, accepted, reason, self.update_seconds,
-                 self.collected)
-        self.rejected = f"{step.decision} refused: {reason}" if changed and not accepted else None
+                 self.collected, refuser="shadow mode" if self.shadow else "the controller")
+        refused_here = changed and not accepted and not self.shadow
+        self.rejected = f"{step.decision} refused: {reason}" if refused_here else None
         if self.rejected:
             self.get_logger().error(f"controller rejected θ of iteration {p.iteration - 1} ({step.decision}): "
                                     f"{reason}; θ in force stays, and the guard knows")
         if step.decision in ("rollback", "kept") or step.reason:
             self.get_logger().warn(f"iteration {p.iteration - 1}: {step.decision}: {step.reason}")
-        note = "  (rejected)" if self.rejected else NOTES.get(step.decision, "" if accepted else "  (unchanged)")
-        print(p.progress_line(note, self.references), flush=True)
+        note = f"  (shadow: {step.decision})" if self.shadow else "  (rejected)" if self.rejected else NOTES.get(
+            step.decision, "" if accepted else "  (unchanged)")
+        print(p.progress_line(note), flush=True)
         self.batch_started = time.monotonic()
         if p.done:
             self.phase = "done"
-            finish_run(p.store, self.config, p.history, self.references)
+            finish_run(p.store, self.config, p.history, p.references(), self.robot, self.refusals.values())
             self.get_logger().info(f"run complete: {p.store.root}")
             self.finished = True
             return
         self._release()
-
-    @property
-    def references(self) -> dict:
-        return self._references.result()
 
     def _report(self) -> None:
         p, guard = self.progress, self.agent.loop.guard
@@ -304,7 +328,7 @@ class Learner(LifecycleNode):
         health = learner_health(
             state="active" if self.active else "inactive" if self.phase != "unconfigured" else "unconfigured",
             phase=self.phase, iteration=p.iteration, iterations=self.config["iterations"], last_return=last,
-            recovery="n/a" if last is None or not self._references.done() else recovery_text(last, self.references),
+            recovery="n/a" if last is None or p.references() is None else recovery_text(last, p.references()),
             guard="off" if guard is None else guard.status(), update_seconds=self.update_seconds,
             rejected=self.rejected, stale_segments=self.stale, refused=self.refusals.values())
         self.pub_diagnostics.publish(diagnostic_array([health], self.get_clock().now().to_msg()))
@@ -314,6 +338,7 @@ def main(args=None) -> int:
     def make(argv):
         parser = argparse.ArgumentParser(prog="learner", description=__doc__.split("\n\n")[0])
         parser.add_argument("--run-dir", help="run directory (same as the run_dir parameter)")
+        parser.add_argument("--shadow", action="store_true", help="shadow mode (same as the shadow parameter)")
         return Learner(parser.parse_args(argv[1:]))
 
     return spin_main(make, args)

@@ -80,6 +80,7 @@ class IdentifiedSubscription:
     def __init__(self, node, msg_type, topic: str, qos, callback: Callable[[object, Optional[str]], None],
                  drain_period_s: float = DRAIN_PERIOD_S) -> None:
         self.node, self.msg_type, self.callback = node, msg_type, callback
+        self.destroyed = False
         self.rcl, rcutils = _libraries()
         check_is_valid_msg_type(msg_type)  # also loads its type support, as create_subscription does
         # KEEP_ALL: on an unkeyed topic every writer shares the reader's history, so with KEEP_LAST a flood
@@ -102,6 +103,8 @@ class IdentifiedSubscription:
         self.timer = node.create_timer(drain_period_s, self._drain, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _drain(self) -> None:
+        if self.destroyed:  # a drain the executor had already taken up when a lifecycle cleanup destroyed us
+            return
         with self.handle:
             while self.rcl.rcl_take_serialized_message(self.handle.pointer, ctypes.byref(self.buffer),
                                                        ctypes.byref(self.info), None) == RCL_RET_OK:
@@ -131,6 +134,7 @@ class IdentifiedSubscription:
         return self.names.get(gid)
 
     def destroy(self) -> None:
+        self.destroyed = True
         self.node.destroy_subscription(self.doorbell)
         self.node.destroy_timer(self.timer)
         self.handle.destroy_when_not_in_use()

@@ -42,7 +42,9 @@
   </worldbody>
 
   <actuator>
-    <!-- Force on the cart along the rail: 10 N per unit of command, command clipped to ±1. -->
-    <motor name="cart" joint="cart" gear="10" ctrllimited="true" ctrlrange="-1 1"/>
+    <!-- Force on the cart along the rail in N (the world sends command × 10 N × the motor's efficiency; the
+         command is clipped to ±1). The force, not the command, is the control so that a force sent over ROS
+         (a forward_command_controller's N) drives it bit for bit as the offline world does. -->
+    <motor name="cart" joint="cart" gear="1" ctrllimited="true" ctrlrange="-10 10"/>
   </actuator>
 </mujoco>
