@@ -48,7 +48,7 @@ from typing import Mapping, Sequence
 import mujoco
 import numpy as np
 
-from .world_checks import as_config, check_finite, check_schedule, config_from_dict, control_period_ns, model_timestep
+from .world_checks import as_config, check_finite, check_schedule, config_from_dict, control_period_ns
 
 MODEL_PATH = Path(__file__).with_name("models") / "point_robot.xml"
 
