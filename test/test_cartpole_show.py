@@ -6,10 +6,9 @@ import pytest
 
 from dpo_ros.experiments.cartpole_trajectories import ROWS, draw_cartpole_trajectories
 from dpo_ros.experiments.cli import main
-from dpo_ros.experiments.config import resolve_config
 from dpo_ros.experiments.replay import load_show_run, record_observations
-from dpo_ros.experiments.runner import run_experiment
 from dpo_ros.experiments.setups import TASKS
+from test_show import tiny_offline_run
 
 SMALL = ["batch.episodes=2", "batch.steps=60", "reference.episodes=2"]
 TASK = "cartpole-adaptation"
@@ -17,11 +16,7 @@ TASK = "cartpole-adaptation"
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    config = resolve_config(TASK, "dpo", SMALL)
-    config["iterations"] = 2
-    out = tmp_path_factory.mktemp("run")
-    run_experiment(config, [0], out, workers=1)
-    return out
+    return tiny_offline_run(tmp_path_factory, TASK, "dpo", SMALL)
 
 
 def test_show_writes_the_cartpole_figure(tiny_run, capsys):

@@ -18,13 +18,18 @@ SMALL = ["batch.episodes=2", "batch.steps=60", "reference.episodes=2"]
 STEPS = 150  # long enough for the factory policy to reach goals
 
 
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    config = resolve_config("robot-adaptation", "dpo-nav", SMALL)
+def tiny_offline_run(tmp_path_factory, task: str, algo: str, sets: list):
+    """A two-iteration offline run of seed 0 (what ``show`` replays)."""
+    config = resolve_config(task, algo, sets)
     config["iterations"] = 2
     out = tmp_path_factory.mktemp("run")
     run_experiment(config, [0], out, workers=1)
     return out
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    return tiny_offline_run(tmp_path_factory, "robot-adaptation", "dpo-nav", SMALL)
 
 
 def test_show_writes_the_figure_of_a_tiny_offline_run(tiny_run, capsys):
