@@ -30,6 +30,7 @@ setup(
         "console_scripts": [
             "dpo-experiment = dpo_ros.experiments.cli:main",
             "sim_bridge = sim_bridge.node:main",
+            "cartpole_sim = sim_bridge.node:cartpole_main",
             "controller = dpo_ros.nodes.controller:main",
             "learner = dpo_ros.nodes.learner:main",
             "recorder = dpo_ros.nodes.recorder:main",

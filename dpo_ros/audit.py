@@ -22,7 +22,7 @@ from typing import Optional
 
 import numpy as np
 
-from .config_files import task_interface_path
+from .config_files import config_interface_path, task_interface_path
 from .core import LinearPolicy
 from .interface import RobotInterface, load_interface
 from .nodes.run_store import RunStore, read_json
@@ -69,13 +69,21 @@ def audit_run(run_dir: Path, robot: Optional[RobotInterface] = None) -> dict:
             "excitation_commands": excitation_commands}
 
 
+def run_interface(run_dir: Optional[Path]) -> Optional[Path]:
+    """The interface file the config of the run in ``run_dir`` names (a bag's run: its parent), if it has one."""
+    config = RunStore(run_dir).load_config() if run_dir is not None else None
+    return config_interface_path(config) if config else None
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m dpo_ros.audit", description=__doc__.split("\n\n")[0])
     parser.add_argument("run_dir", nargs="?")
     parser.add_argument("--bag", help="a run's rosbag2 bag directory (RUN_DIR/bag): audit what the simulator executed")
-    parser.add_argument("--interface", help="the robot interface file (default: the robot-adaptation task's)")
+    parser.add_argument("--interface", help="the robot interface file (default: the one the run's config names, "
+                        "else the robot-adaptation task's)")
     args = parser.parse_args(argv)
-    robot = load_interface(args.interface or task_interface_path())
+    run_dir = Path(args.run_dir) if args.run_dir else Path(args.bag).parent if args.bag else None
+    robot = load_interface(args.interface or run_interface(run_dir) or task_interface_path())
     if args.bag:
         return _report_bag(Path(args.bag), robot)
     if args.run_dir is None:

@@ -1,14 +1,15 @@
 """Recompute every command the simulator executed from a run's rosbag2 bag alone (``audit --bag``).
 
 The bag holds what crossed the wire: the simulator's own record of each
-command it executed (the interface's ``actions.executed`` topic, of the command type, decoded
-per the interface: ``/sim_bridge/executed_cmd_vel`` for the point robot), the sensor messages
+command it executed (the interface's ``actions.executed`` topic: of the command type, or a JointState whose
+efforts are an unstamped Float64MultiArray command's data: ``/sim_bridge/executed_cmd_vel`` for the point robot,
+``/sim_bridge/executed_effort`` for the cart-pole), the sensor messages
 it published, the controller's transitions (which policy version answered
 which step) and every θ version it announced. For each executed command at
 step k the audit requires the observation the controller reported at k to be
 one the sensor topics carried at k (the robot interface's features of the
 sensor messages stamped k, as the controller assembles them) and the command to
-equal clip(θ_v s_k) for the version v it reported. A command with no
+equal clip(θ_v s_k) × the actions' scales (as sent) for the version v it reported. A command with no
 transition at its step must be zero (a hold or a safety stop). Anything else
 is an action no deterministic policy of the run explains.
 
@@ -55,7 +56,7 @@ def read_bag(bag_dir: Path, robot: RobotInterface) -> dict:
                 counts["undecodable"] = counts.get("undecodable", 0) + 1
                 continue
             if topic == executed_topic:
-                executed.append((stamp_of(msg), codec.decode(msg)))
+                executed.append((stamp_of(msg), codec.physical(msg)))
             elif topic == "/transitions":
                 transitions.append(np.asarray(msg.data, dtype=np.float64))
             elif topic == "/policy_updates":
@@ -92,6 +93,7 @@ def audit_bag(bag_dir: Path, robot: Optional[RobotInterface] = None) -> dict:
         transitions.setdefault(int(row[0]), row)
     n = robot.observation_dim
     policy, decoder = LinearPolicy(n, robot.action_low, robot.action_high), ObservationDecoder(robot)
+    codec = CommandCodec(robot.actions)  # commands compared as sent (× scale): what the wire and the record carry
     checked = mismatches = unexplained = holds = 0
     for t_ns, action in data["executed"]:
         row = transitions.get(t_ns // dt_ns)
@@ -106,7 +108,7 @@ def audit_bag(bag_dir: Path, robot: Optional[RobotInterface] = None) -> dict:
             unexplained += 1
             continue
         checked += 1
-        if not np.array_equal(policy.act(theta, row[None, 2:2 + n])[0], action):
+        if not np.array_equal(policy.act(theta, row[None, 2:2 + n])[0] * codec.scales, action):
             mismatches += 1
     counts = data["counts"]
     return {"commands_executed": len(data["executed"]), "commands_checked": checked, "mismatches": mismatches,

@@ -1,4 +1,5 @@
-"""``python -m dpo_ros.bringup robot-adaptation``: the ROS nodes as processes, no launch system.
+"""``python -m dpo_ros.bringup robot-adaptation`` (or ``cartpole-adaptation``): the ROS nodes as processes, no launch
+system.
 
 Starts the nodes with the parameters of the resolved task config, in the
 order of ``node_commands``; a managed (lifecycle) node is configured and
@@ -30,11 +31,9 @@ from pathlib import Path
 import numpy as np
 from lifecycle_msgs.srv import ChangeState
 
-from sim_bridge.world import WORLD_KEYS, WorldConfig
-
 from .config_files import config_interface_path
 from .experiments.plots import plot_learning_figure
-from .experiments.setups import robot_incumbent_return, robot_references
+from .experiments.setups import robot_incumbent_return, robot_references, simulated_robot
 from .experiments.show import show_run
 from .interface import InterfaceError, RobotInterface, load_interface
 from .learning.agent import DPO_VARIANTS
@@ -45,7 +44,7 @@ from .lifecycle_manager import TransitionFailed, bring_down, bring_up
 from .nodes.ros_common import DIAGNOSTICS_PERIOD_S, LAUNCHER_ENV
 from .nodes.run_store import RunStore
 from .ros_client import NodeMissing, session
-from .tasks.robot import task_world
+from .tasks.world_task import task_world
 
 # A managed node's lifecycle services appear once its process has imported and initialised: 2-5 s idle, over 30 s
 # at a load average of 15-20. Its process living, bringup waits this long for them.
@@ -87,11 +86,11 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
     # Lockstep: the world holds after every episode (episodic) or batch segment (continuous) until the learner
     # releases it, so nothing it does depends on how long an update takes.
     segment = batch["steps"] * (1 if batch["mode"] == "episodic" else batch["episodes"])
-    settings = task_world(config)
-    world = [arg for key in WORLD_KEYS for arg in ("-p", f"{key}:={json.dumps(settings[key])}")]
+    settings, simulated = task_world(config), simulated_robot(config["task"])
+    world = [arg for key in simulated.world_keys for arg in ("-p", f"{key}:={json.dumps(settings[key])}")]
     resume = resume or {"theta": None, "version": 0, "episode": 0, "step": 0}
     theta = np.ravel(resume["theta"] or theta0_of(config, robot)).tolist()
-    dt = WorldConfig.from_dict(settings).control_period_ns / 1e9
+    dt = simulated.world_config.from_dict(settings).control_period_ns / 1e9
     interface = ["-p", f"interface:={robot.path}", "-p", f"dt:={dt}"]
     commands = {  # start order
         "recorder": py + ["dpo_ros.nodes.recorder", "--ros-args", "-p", f"bag:={run_dir / 'bag'}",
@@ -103,7 +102,7 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
                             "-p", f"executed_versions:={RunStore(run_dir).versions_path}",
                             *(["-p", f"max_theta_step:={float(config['dpo']['max_step'])}"]
                               if config["dpo"].get("max_step") else [])],
-        "sim_bridge": py + ["sim_bridge.node", "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
+        "sim_bridge": py + [simulated.node, "--ros-args", "-p", f"seed:={config['seed']}", "-p", f"mode:={mode}",
                             "-p", f"episode_steps:={segment if lockstep else 0}", "-p", f"realtime_factor:={realtime_factor}",
                             "-p", f"wait_timeout:={float(wait_timeout)}",
                             "-p", f"wait_for_subscribers:={IDENTIFIED_READERS + record}", *world,
@@ -294,7 +293,7 @@ def _report(out: Path, seconds: float) -> int:
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m dpo_ros.bringup", description=__doc__.split("\n\n")[0])
-    parser.add_argument("task", choices=["robot-adaptation"])
+    parser.add_argument("task", choices=["robot-adaptation", "cartpole-adaptation"])
     parser.add_argument("--interface", help="the robot interface file (default: the one the task config names)")
     parser.add_argument("--shadow", action="store_true",
                         help="shadow mode: the learner publishes every update on /learner/proposals, pushes none")
@@ -302,7 +301,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--out", required=True, help="run directory (an unfinished one is resumed)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--algo", choices=DPO_VARIANTS, default="dpo",
-                        help="DPO preset of config/tasks/robot_adaptation.yaml (default: dpo, one configuration for every compass fault)")
+                        help="DPO preset of the task config (default: dpo)")
     parser.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override any config value")
     parser.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep")
     parser.add_argument("--batch-mode", choices=["episodic", "continuous"],

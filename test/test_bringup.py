@@ -4,10 +4,11 @@ import time
 
 import pytest
 
-import sim_bridge.world
+import sim_bridge.world_checks
 from dpo_ros.bringup import build_config, main, node_commands, parse_args
 from dpo_ros.experiments.config import ConfigError, resolve_config, resolve_with_options
 from ros_harness import PATIENCE_S, new_domain, start, stop
+from sim_bridge.cartpole_world import CARTPOLE_KEYS
 from sim_bridge.world import WORLD_KEYS, WorldConfig
 
 
@@ -50,12 +51,21 @@ def test_options_error_names_the_callers_words():
 
 def test_node_commands_take_the_control_step_and_world_keys_from_the_world(monkeypatch, tmp_path):
     config = bringup_config("--set", "env.frame_skip=5")
-    monkeypatch.setattr(sim_bridge.world, "physics_timestep", lambda: 0.001)
+    monkeypatch.setattr(sim_bridge.world_checks, "model_timestep", lambda path: 0.001)
     commands = node_commands(config, tmp_path, "lockstep", 1.0)
     assert "dt:=0.005" in commands["controller"]  # 5 physics steps of the model's (here 1 ms) timestep
     sim = commands["sim_bridge"]
     passed = {sim[i + 1].split(":=")[0] for i, arg in enumerate(sim) if arg == "-p"}
     assert passed >= set(WORLD_KEYS) and "frame_skip:=5" in sim
+
+
+def test_the_cartpole_task_starts_its_own_simulator_with_its_world_keys(tmp_path):
+    config = build_config(parse_args(["cartpole-adaptation", "--out", "unused"]))
+    commands = node_commands(config, tmp_path, "lockstep", 1.0)
+    sim = commands["sim_bridge"]
+    assert sim[2] == "sim_bridge.cartpole_node" and "motor_efficiency:=0.6" in sim and "position_scale:=3.0" in sim
+    assert {sim[i + 1].split(":=")[0] for i, arg in enumerate(sim) if arg == "-p"} >= set(CARTPOLE_KEYS)
+    assert "dt:=0.02" in commands["controller"] and any(a.endswith("cartpole.yaml") for a in commands["learner"])
 
 
 def test_world_keys_and_control_period_are_the_world_configs():

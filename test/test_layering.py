@@ -87,3 +87,22 @@ def test_the_cycle_check_sees_a_planted_cycle(tmp_path):
             (tmp_path / package / name).write_text(text)
     graph = layer_graph(tmp_path)
     assert reaches(graph, "dpo_ros.nodes", "sim_bridge") and "dpo_ros.nodes" in graph["sim_bridge"]
+
+
+def test_the_cartpole_learner_and_its_declared_reward_model_load_no_simulator_and_no_experiment_layer():
+    # The learner's whole set-up of the cart-pole (its interface, the declared reward as DPO's reward model, the
+    # agent) and the controller's interface read: none of it may need the world that computes the same reward.
+    check = ("import sys, numpy as np; import dpo_ros.nodes.controller, dpo_ros.nodes.learner; "
+             "from dpo_ros.config_files import config_interface_path; from dpo_ros.interface import load_interface; "
+             "from dpo_ros.learning.agent import DPOAgent; from dpo_ros.learning.config import resolve_config; "
+             "from dpo_ros.learning.robot_task import interface_setup; "
+             "config = resolve_config('cartpole-adaptation', 'dpo'); "
+             "robot = load_interface(config_interface_path(config)); setup = interface_setup(config, robot); "
+             "DPOAgent(config, setup); "
+             "assert setup.task_model.reward_fn(None, None, np.array([[1.5, 9.0, 0.1, 9.0]]))[0] == -0.5; "
+             "loaded = set(sys.modules); "
+             "assert not {'mujoco', 'sim_bridge'} & loaded, sorted({'mujoco', 'sim_bridge'} & loaded); "
+             "assert not [m for m in loaded if m.startswith('dpo_ros.experiments')], "
+             "sorted(m for m in loaded if m.startswith('dpo_ros.experiments'))")
+    done = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr

@@ -111,7 +111,7 @@ def test_start_up_parameters_refuse_a_change_with_a_reason_and_the_fault_takes_e
             assert set_parameter(node, spin_until, "sim_bridge", "compass_offset_deg", double(20.0)).successful
     finally:
         stop(sim, learner)
-    assert "compass offset set to 20°" in (tmp_path / "sim.log").read_text()
+    assert "compass_offset_deg set to 20" in (tmp_path / "sim.log").read_text()
 
 
 def test_a_simulator_with_a_negative_wait_timeout_does_not_start_and_says_why(tmp_path):

@@ -18,13 +18,18 @@ SMALL = ["batch.episodes=2", "batch.steps=60", "reference.episodes=2"]
 STEPS = 150  # long enough for the factory policy to reach goals
 
 
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    config = resolve_config("robot-adaptation", "dpo-nav", SMALL)
+def tiny_offline_run(tmp_path_factory, task: str, algo: str, sets: list):
+    """A two-iteration offline run of seed 0 (what ``show`` replays)."""
+    config = resolve_config(task, algo, sets)
     config["iterations"] = 2
     out = tmp_path_factory.mktemp("run")
     run_experiment(config, [0], out, workers=1)
     return out
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    return tiny_offline_run(tmp_path_factory, "robot-adaptation", "dpo-nav", SMALL)
 
 
 def test_show_writes_the_figure_of_a_tiny_offline_run(tiny_run, capsys):
@@ -44,7 +49,7 @@ def test_show_reads_the_policies_of_the_run(tiny_run):
     assert (shown.seed, shown.iteration, shown.iterations) == (0, 1, 2)
     assert np.array_equal(factory.theta, thetas[0]) and np.array_equal(faulty.theta, thetas[0])
     assert np.array_equal(learnt.theta, thetas[1])
-    assert (factory.compass_offset_deg, faulty.compass_offset_deg, learnt.compass_offset_deg) == (0.0, 20.0, 20.0)
+    assert (factory.fault, faulty.fault, learnt.fault) == (0.0, 20.0, 20.0)
     assert load_show_run(tiny_run).iteration == 2  # the last θ by default
 
 

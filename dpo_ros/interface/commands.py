@@ -14,6 +14,12 @@ from .fields import field_writer, has_stamp, message_class, number_reader
 from .stamps import step_to_time
 
 
+def executed_type(actions) -> str:
+    """The message type of a simulator's record of executed commands (``actions.executed``): the command type
+    when it is stamped, a ``sensor_msgs/JointState`` (stamp and efforts) for an unstamped Float64MultiArray."""
+    return "sensor_msgs/JointState" if actions.type == "std_msgs/Float64MultiArray" else actions.type
+
+
 class CommandCodec:
     def __init__(self, actions) -> None:
         self.cls = message_class(actions.type)
@@ -44,11 +50,14 @@ class CommandCodec:
 
     def decode(self, msg) -> np.ndarray:
         """The action (policy units) a command message carries: its fields divided by their scales."""
+        return self.physical(msg) / self.scales
+
+    def physical(self, msg) -> np.ndarray:
+        """The values (physical units, in the actions' order) a command message carries, or a simulator's record
+        of an executed unstamped command: a ``sensor_msgs/JointState`` whose ``effort[i]`` is ``data[i]``."""
         if self.array:
-            data = np.asarray(msg.data, np.float64)
+            data = np.asarray(msg.effort if hasattr(msg, "effort") else msg.data, np.float64)
             if data.shape != self.scales.shape:
                 raise ValueError(f"command has {data.size} values, the interface declares {self.scales.size}")
-            values = data[self.order]
-        else:
-            values = np.array([read(msg) for read in self.readers], np.float64)
-        return values / self.scales
+            return data[self.order]
+        return np.array([read(msg) for read in self.readers], np.float64)

@@ -18,7 +18,7 @@ ACTION_TYPES = ("geometry_msgs/TwistStamped", "geometry_msgs/Twist", "std_msgs/F
 ALIGNMENTS = ("exact", "as_of")
 QOS_NAMES = ("stream", "history", "latched", "sensor_data")
 STREAMS = {"observations": "stream", "actions": "stream", "reward": "history"}  # stream -> default QoS
-REWARD_FUNCTIONS = ("negative_quadratic",)
+REWARD_FUNCTIONS = ("negative_quadratic", "saturated_quadratic")  # reward_function.py
 
 
 class InterfaceError(ValueError):
@@ -66,9 +66,11 @@ class Actions:
 
 @dataclass(frozen=True)
 class Reward:
-    """Either a topic and field (``episode_field``/``step_field``: the simulator's episode bookkeeping), or a
-    function of the features the learner computes: ``negative_quadratic``, −Σ w_i (s_i − target_i)² over the
-    observation that ends the step."""
+    """A topic and field (``episode_field``/``step_field``: the simulator's episode bookkeeping), a function of
+    the features the learner computes (``reward_function.py``: ``negative_quadratic`` −Σ w_i (s_i − target_i)²,
+    ``saturated_quadratic`` −min(cap, Σ (s_i / scale_i)²), over the observation that ends the step), or both: a
+    simulator's reward topic and the function it computes, the learner's reward model (``dpo.rewards: model``).
+    Per-feature tuples follow the observations' order; a 0 weight or scale leaves the feature out."""
     topic: Optional[str] = None
     type: Optional[str] = None
     field: Optional[str] = None
@@ -77,6 +79,8 @@ class Reward:
     function: Optional[str] = None
     weights: tuple[float, ...] = ()
     targets: tuple[float, ...] = ()
+    scales: tuple[float, ...] = ()
+    cap: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -272,20 +276,39 @@ def _actions(s: _Section) -> Actions:
     return actions
 
 
+# the keys each declared function reads besides ``function``: (key, per-feature value kind or None for one number)
+FUNCTION_KEYS = {"negative_quadratic": (("weights", "number"), ("targets", "number")),
+                 "saturated_quadratic": (("scales", "positive number"), ("cap", None))}
+
+
+def _per_feature(s: _Section, key: str, kind: str, names: list[str], required: bool) -> tuple[float, ...]:
+    """A mapping of feature names to numbers as one value per feature (0 for those it leaves out)."""
+    given = s.section(key, ... if required else {})
+    for name in given.data:
+        if name not in names:
+            raise InterfaceError(s.path, given.at(name), f"an observation name ({', '.join(names)})", name)
+    values = tuple(float(given.get(n, kind, 0.0)) for n in names)
+    given.done()
+    return values
+
+
+def _reward_function(s: _Section, features: tuple[Feature, ...]) -> dict:
+    function = s.get("function", "name", choices=REWARD_FUNCTIONS)
+    names = [f.name for f in features]
+    values = {"function": function}
+    for key, kind in FUNCTION_KEYS[function]:
+        if kind is None:
+            values[key] = float(s.get(key, "positive number", 1.0))
+        else:
+            values[key] = _per_feature(s, key, kind, names, required=key != "targets")
+    return values  # another function's key stays unread: the section's unknown key
+
+
 def _reward(s: _Section, features: tuple[Feature, ...]) -> Reward:
-    if "function" in s.data:
-        function = s.get("function", "name", choices=REWARD_FUNCTIONS)
-        names = [f.name for f in features]
-        weights, targets = s.section("weights"), s.section("targets", {})
-        for name in [*weights.data, *targets.data]:
-            if name not in names:
-                raise InterfaceError(s.path, weights.at(name) if name in weights.data else targets.at(name),
-                                     f"an observation name ({', '.join(names)})", name)
-        reward = Reward(function=function,
-                        weights=tuple(float(weights.get(n, "number", 0.0)) for n in names),
-                        targets=tuple(float(targets.get(n, "number", 0.0)) for n in names))
+    declared = _reward_function(s, features) if "function" in s.data else {}
+    if declared and not {"topic", "type", "field"} & set(s.data):
         s.done()
-        return reward
+        return Reward(**declared)
     msg_type = s.get("type", "name")
     cls = _message(s.path, s.at("type"), msg_type)
     paths = {}
@@ -297,7 +320,7 @@ def _reward(s: _Section, features: tuple[Feature, ...]) -> Reward:
             except FieldError as err:
                 raise InterfaceError(s.path, s.at(name), f"a numeric field of {msg_type}", value, str(err)) from None
         paths[name] = value
-    reward = Reward(topic=s.get("topic", "name"), type=msg_type, **paths)
+    reward = Reward(topic=s.get("topic", "name"), type=msg_type, **paths, **declared)
     s.done()
     return reward
 

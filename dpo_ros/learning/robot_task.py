@@ -7,6 +7,7 @@ import numpy as np
 
 from ..core import LinearPolicy, TaskModel
 from ..interface import InterfaceError, RobotInterface
+from ..interface.reward_function import reward_model
 from .agent import TaskSetup
 
 MODES = ("episodic", "continuous")
@@ -39,14 +40,22 @@ def interface_setup(config: dict, robot: RobotInterface) -> TaskSetup:
     if episodes < 1 or steps < 1:
         raise ValueError(f"batch.episodes and batch.steps must be >= 1, got {episodes}, {steps}")
     episodic = b["mode"] == "episodic"
-    rewards = config["dpo"].get("rewards", "cell")
-    if rewards not in ("cell", "own"):
-        raise ValueError(f"dpo.rewards must be cell or own, got {rewards!r}")
     policy = LinearPolicy(robot.observation_dim, robot.action_low, robot.action_high)
     return TaskSetup(env=BatchShape(robot.observation_dim, steps if episodic else steps * episodes), policy=policy,
-                     theta0=policy.check_theta(theta0_of(config, robot)),
-                     task_model=TaskModel(own_rewards=rewards == "own"), episodes=episodes if episodic else 1,
-                     collect=None, returns=lambda rollout: segment_returns(rollout, steps))
+                     theta0=policy.check_theta(theta0_of(config, robot)), task_model=task_model(config, robot),
+                     episodes=episodes if episodic else 1, collect=None,
+                     returns=lambda rollout: segment_returns(rollout, steps))
+
+
+def task_model(config: dict, robot: RobotInterface) -> TaskModel:
+    """What DPO knows of the robot's reward (``dpo.rewards``): nothing (``cell``: the cell's mean reward; ``own``:
+    each sample's own), or the interface's declared reward function of the next state (``model``)."""
+    rewards = config["dpo"].get("rewards", "cell")
+    if rewards not in ("cell", "own", "model"):
+        raise ValueError(f"dpo.rewards must be cell, own or model, got {rewards!r}")
+    if rewards == "model":
+        return TaskModel(reward_fn=reward_model(robot))
+    return TaskModel(own_rewards=rewards == "own")
 
 
 def segment_returns(rollout, steps: int) -> np.ndarray:

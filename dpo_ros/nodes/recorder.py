@@ -29,6 +29,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from ..config_files import task_interface_path
 from ..interface import RobotInterface, load_interface
+from ..interface.commands import executed_type
 from ..interface.fields import message_class
 from .ros_common import DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS, qos_named, spin_main
 
@@ -55,7 +56,7 @@ def recorded_topics(robot: RobotInterface) -> dict:
     command = message_class(robot.actions.type)
     topics[absolute(robot.actions.topic)] = (command, qos_named(qos["actions"]))
     if robot.actions.executed:
-        topics[absolute(robot.actions.executed)] = (command, HISTORY_QOS)
+        topics[absolute(robot.actions.executed)] = (message_class(executed_type(robot.actions)), HISTORY_QOS)
     if robot.reward.topic:
         topics[absolute(robot.reward.topic)] = (message_class(robot.reward.type), qos_named(qos["reward"]))
     return {**topics, **GRAPH_TOPICS}
