@@ -37,6 +37,18 @@ def status_naming(capsys, domain, *names) -> str:
         assert time.monotonic() < deadline, f"status lacks one of {names}: {out}"
 
 
+def held_status(capsys, domain, sim) -> str:
+    """``status_naming`` of the learner and the controller with the world held (the simulator stopped): the
+    learner, paused, releases a lockstep world at once, so the run goes on at full speed, and on a loaded
+    machine (load average 12-20) ctl's new participant then heard no /diagnostics for 120 s while the world ran
+    on (390 k messages in the bag)."""
+    os.kill(sim, signal.SIGSTOP)
+    try:
+        return status_naming(capsys, domain, "learner", "controller")
+    finally:
+        os.kill(sim, signal.SIGCONT)
+
+
 def test_ctl_status_fault_hold_release_and_params(tmp_path, capsys):
     domain = new_domain()
     sim = start("sim_bridge.node", {"mode": "lockstep"}, domain, tmp_path / "sim.log")
@@ -94,11 +106,11 @@ def test_ctl_pause_stops_learning_and_resume_continues_the_same_run(tmp_path, ca
                                      HISTORY_QOS)
             # the world runs again: a θ pushed before the pause has taken effect at a step since
             assert spin_until(lambda: max(episodes) > last_stored + 1)
-            paused = status_naming(capsys, domain, "learner", "controller")
+            paused = held_status(capsys, domain, sim)
             assert "learner      WARN  inactive: learning paused" in paused
             mark = max(episodes)
             assert spin_until(lambda: max(episodes) > mark + 4)  # episodes go by, none of them counted
-        still = status_naming(capsys, domain, "learner", "controller")
+        still = held_status(capsys, domain, sim)
         assert policy_version(still) == policy_version(paused)  # nothing pushed
         assert learner_iteration(still) == learner_iteration(paused) < ITERATIONS  # no batch counted
         assert run(capsys, domain, "resume")[:2] == (0, "/learner: active\n")
