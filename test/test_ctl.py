@@ -37,14 +37,14 @@ def status_naming(capsys, domain, *names) -> str:
         assert time.monotonic() < deadline, f"status lacks one of {names}: {out}"
 
 
-def held_status(capsys, domain, sim) -> str:
-    """``status_naming`` of the learner and the controller with the world held (the simulator stopped): the
-    learner, paused, releases a lockstep world at once, so the run goes on at full speed, and on a loaded
-    machine (load average 12-20) ctl's new participant then heard no /diagnostics for 120 s while the world ran
-    on (390 k messages in the bag)."""
+@contextlib.contextmanager
+def world_held(sim):
+    """The simulator stopped while ctl talks to the nodes: the learner, paused, releases a lockstep world at
+    once, so the run goes on at full speed, and on a loaded machine (load average 12-20) ctl's new participant
+    then heard no /diagnostics for 120 s (390 k messages in the bag), or its resume went unanswered."""
     os.kill(sim, signal.SIGSTOP)
     try:
-        return status_naming(capsys, domain, "learner", "controller")
+        yield
     finally:
         os.kill(sim, signal.SIGCONT)
 
@@ -106,14 +106,16 @@ def test_ctl_pause_stops_learning_and_resume_continues_the_same_run(tmp_path, ca
                                      HISTORY_QOS)
             # the world runs again: a θ pushed before the pause has taken effect at a step since
             assert spin_until(lambda: max(episodes) > last_stored + 1)
-            paused = held_status(capsys, domain, sim)
+            with world_held(sim):
+                paused = status_naming(capsys, domain, "learner", "controller")
             assert "learner      WARN  inactive: learning paused" in paused
             mark = max(episodes)
             assert spin_until(lambda: max(episodes) > mark + 4)  # episodes go by, none of them counted
-        still = held_status(capsys, domain, sim)
-        assert policy_version(still) == policy_version(paused)  # nothing pushed
-        assert learner_iteration(still) == learner_iteration(paused) < ITERATIONS  # no batch counted
-        assert run(capsys, domain, "resume")[:2] == (0, "/learner: active\n")
+        with world_held(sim):
+            still = status_naming(capsys, domain, "learner", "controller")
+            assert policy_version(still) == policy_version(paused)  # nothing pushed
+            assert learner_iteration(still) == learner_iteration(paused) < ITERATIONS  # no batch counted
+            assert run(capsys, domain, "resume")[:2] == (0, "/learner: active\n")
         rest, err = bringup.communicate(timeout=240)
     finally:
         if sim is not None:
