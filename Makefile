@@ -16,8 +16,12 @@ $(STAMP): requirements.txt requirements-test.txt requirements-ros.txt requiremen
 	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
+# pytest-xdist workers, one per core of the 2-core machines this runs on; each test file runs on one worker (its
+# module fixtures built once), and the ROS tests of two workers use disjoint domain ids (test/ros_harness.py).
+TEST_WORKERS ?= 2
+
 test: setup
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile test
 
 STRESS_RUNS ?= 5
 STRESS_HOGS ?= 2

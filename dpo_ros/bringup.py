@@ -311,8 +311,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="no rosbag2 bag (RUN_DIR/bag): only to measure what recording costs")
     parser.add_argument("--wait-timeout", type=float, default=60.0,
                         help="lockstep: seconds the simulator waits for a command or a reset before the run fails")
-    parser.add_argument("--domain-id", type=int, default=1 + os.getpid() % 100,
-                        help="ROS_DOMAIN_ID of the three nodes (default: from the process id)")
+    # A ROS_DOMAIN_ID in the environment is the user's choice, as for every ROS 2 process and for ctl; without one,
+    # an id from the process id keeps two bringups on one machine apart. argparse converts a string default with int.
+    parser.add_argument("--domain-id", type=int, default=os.environ.get("ROS_DOMAIN_ID") or 1 + os.getpid() % 100,
+                        help="ROS_DOMAIN_ID of the nodes (default: $ROS_DOMAIN_ID, else one from the process id)")
     return parser.parse_args(argv)
 
 

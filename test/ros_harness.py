@@ -24,12 +24,19 @@ ROOT = Path(__file__).resolve().parents[1]
 PATIENCE_S = 120.0
 RESEND_S = 0.25  # a harmless request unanswered this long is sent again (its response may have been dropped)
 _domains = itertools.count()
+# The harness's domain ids: clear of the smoke suite's and ping-pong's (20-83) and the smoke reproduction's (10), and
+# inside the range whose Fast DDS ports stay below Linux's ephemeral ports.
+FIRST_DOMAIN, DOMAINS = 84, 18
 
 
 def new_domain() -> int:
-    """A fresh domain id per call, in 84…101: clear of the smoke test's and ping-pong's ids, and inside the
-    range whose Fast DDS ports stay below Linux's ephemeral ports."""
-    return 84 + (os.getpid() * 7 + next(_domains)) % 18
+    """A fresh domain id per call, in 84…101. Under pytest-xdist (`make test` runs two workers) each worker takes
+    its own residue class of that range, so the nodes of tests running at once never share a domain."""
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+    if workers > DOMAINS:
+        raise RuntimeError(f"{workers} pytest-xdist workers: the ROS tests have only {DOMAINS} domain ids")
+    return FIRST_DOMAIN + worker + workers * ((os.getpid() * 7 + next(_domains)) % (DOMAINS // workers))
 
 
 def ros_env(domain: int) -> dict:

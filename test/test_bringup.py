@@ -153,3 +153,15 @@ def test_the_interface_file_reaches_every_node_that_reads_it(tmp_path):
     for node in ("controller", "learner", "recorder"):
         assert f"interface:={chosen}" in commands[node], node
     assert "shadow:=false" in commands["learner"]
+
+
+def test_the_domain_is_the_environments_when_it_names_one(monkeypatch, capsys):
+    monkeypatch.setenv("ROS_DOMAIN_ID", "42")
+    assert parse_args(["robot-adaptation", "--out", "unused"]).domain_id == 42
+    assert parse_args(["robot-adaptation", "--out", "unused", "--domain-id", "7"]).domain_id == 7
+    monkeypatch.setenv("ROS_DOMAIN_ID", "")
+    assert 1 <= parse_args(["robot-adaptation", "--out", "unused"]).domain_id <= 100
+    monkeypatch.setenv("ROS_DOMAIN_ID", "north")
+    with pytest.raises(SystemExit):
+        parse_args(["robot-adaptation", "--out", "unused"])
+    assert "invalid int value: 'north'" in capsys.readouterr().err

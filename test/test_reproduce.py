@@ -14,12 +14,17 @@ from dpo_ros.experiments.render import FIGURE_PARTS, replace_blocks, update_docs
 ROWS = {"minigolf": 6, "double-integrator": 6, "fault-suite": 15 + 2, "robot-thesis": 4, "cartpole": 2,
         "ros-demo": 1, "cost": 6 + 1}  # the suite's 15 combinations, the mid-run faults (20°, −35°); the cart-pole's
 # motor fault in both modes; the cost table's parts, total
+REPRODUCE_DOMAIN = 10  # below the smoke suite's 20-83, the ping-pong's 30-69 and the harness's 84-101
 
 
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce") / "smoke"
-    assert main(["reproduce", "--scale", "smoke", "--out", str(out)]) == 0
+    # The demo part's bringup takes its domain from the environment: one no other test uses, as
+    # the ROS test files may run beside this one (`make test` runs two pytest-xdist workers).
+    with pytest.MonkeyPatch.context() as env:
+        env.setenv("ROS_DOMAIN_ID", str(REPRODUCE_DOMAIN))
+        assert main(["reproduce", "--scale", "smoke", "--out", str(out)]) == 0
     return out
 
 
