@@ -11,6 +11,7 @@ from typing import Callable
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -98,6 +99,12 @@ def spin_main(make_node: Callable[[list], object], args=None, drain_on_signal: b
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGINT/SIGTERM shut the context down while the events executor was dispatching a callback: its publish
+        # fails ("publisher's context is invalid") on a node that is stopping anyway. With the context alive it is
+        # a real failure.
+        if rclpy.ok():
+            raise
     except SystemExit as exit_request:
         code = int(exit_request.code or 0)
     finally:
