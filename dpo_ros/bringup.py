@@ -109,7 +109,8 @@ def node_commands(config: dict, run_dir: Path, mode: str, realtime_factor: float
                             "-p", f"first_episode:={resume['episode']}", "-p", f"first_step:={resume['step']}"],
         "learner": py + ["dpo_ros.nodes.learner", "--ros-args", "-p", "use_sim_time:=true", *interface,
                          "-p", f"run_dir:={run_dir}", "-p", f"sim_holds:={str(lockstep).lower()}",
-                         "-p", f"shadow:={str(shadow).lower()}"],
+                         "-p", f"shadow:={str(shadow).lower()}",
+                         "-p", f"proposal_readers:={int(record and shadow)}"],
     }
     if not record:
         del commands["recorder"]

@@ -43,7 +43,7 @@ from std_srvs.srv import Trigger
 from dpo_ros.nodes.command_hold import CommandHold
 from dpo_ros.nodes.health import sim_health
 from dpo_ros.nodes.latency import CommandLatency
-from dpo_ros.nodes.ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, STREAM_QOS,
+from dpo_ros.nodes.ros_common import (CLOCK_QOS, DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, STREAM_QOS,
                                       diagnostic_array, spin_main, stamp)
 from dpo_ros.nodes.publisher_identity import IdentifiedSubscription
 from dpo_ros.nodes.wire import BASE_FRAME, step_to_time
@@ -71,7 +71,7 @@ class SimBridge(Node):
 
         self.sensor_pubs = [self.create_publisher(t, n, STREAM_QOS) for t, n in robot.sensors]
         self.pub_reward = self.create_publisher(Vector3Stamped, "reward", HISTORY_QOS)
-        self.pub_clock = self.create_publisher(Clock, "/clock", STREAM_QOS)
+        self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.refusals = Refusals(self.get_logger().error)
         command_type, self.command_topic = robot.command
         self.commands = IdentifiedSubscription(self, command_type, self.command_topic, STREAM_QOS,

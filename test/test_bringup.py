@@ -165,3 +165,10 @@ def test_the_domain_is_the_environments_when_it_names_one(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         parse_args(["robot-adaptation", "--out", "unused"])
     assert "invalid int value: 'north'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("shadow, record, readers", [(True, True, 1), (True, False, 0), (False, True, 0)])
+def test_a_recorded_shadow_learner_ends_only_once_the_recorder_has_its_proposals(tmp_path, shadow, record, readers):
+    config = build_config(parse_args(["robot-adaptation", "--out", str(tmp_path / "run")]))
+    learner = node_commands(config, tmp_path, "lockstep", 1.0, record=record, shadow=shadow)["learner"]
+    assert f"proposal_readers:={readers}" in learner and f"shadow:={str(shadow).lower()}" in learner

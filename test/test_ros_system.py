@@ -22,7 +22,7 @@ from dpo_ros.core import LinearPolicy
 from dpo_ros.experiments.config import resolve_config
 from dpo_ros.experiments.runner import run_seed
 from dpo_ros.experiments.setups import load_factory_theta, task_setup
-from dpo_ros.nodes.ros_common import HISTORY_QOS, STREAM_QOS
+from dpo_ros.nodes.ros_common import CLOCK_QOS, HISTORY_QOS, STREAM_QOS
 from dpo_ros.lifecycle_manager import bring_up
 from dpo_ros.nodes.run_store import RunStore
 from dpo_ros.ros_client import session
@@ -797,7 +797,7 @@ def test_fuzzed_topics_leave_every_node_up_and_nothing_wrong_recorded(tmp_path):
         pubs = {topic: node.create_publisher(t, topic, STREAM_QOS) for t, topic in (
             (Imu, "imu"), (MagneticField, "magnetic_field"), (Vector3Stamped, "velocity"),
             (Vector3Stamped, "goal_compass"), (TwistStamped, "cmd_vel"))}
-        clock = node.create_publisher(Clock, "/clock", STREAM_QOS)
+        clock = node.create_publisher(Clock, "/clock", CLOCK_QOS)
         seen = []  # real steps from the (unfuzzed) reward topic, every 4th: enough garbage, the run still quick
         node.create_subscription(Vector3Stamped, "reward", lambda m: seen.append(m.header.stamp)
                                  if (m.header.stamp.nanosec // DT_NS) % 4 == 0 else None, HISTORY_QOS)

@@ -46,6 +46,7 @@ from ..learning.agent import DPOAgent
 from ..learning.recovery import recovery_text
 from ..learning.robot_task import interface_setup
 from ..learning.rollout import Rollout
+from .delivery import Delivery
 from .episode_assembly import rollout_arrays
 from .finish import finish_run
 from .health import learner_health
@@ -61,6 +62,7 @@ from .wire import decode_policy_update, decode_reward, decode_transition
 from .wire_guard import Refusals
 
 MAX_STALE_SEGMENTS = 3
+DELIVERY_TIMEOUT_S = 30.0  # discovery under a load of 14 took seconds, not tens of seconds
 DRAIN_PERIOD_S = 0.02  # the hidden readers' fallback drain: the learner is off the control loop's critical path
 UPDATE_NICENESS = 10
 SERVICE_TYPES = {"reset": Trigger, "proceed": Trigger, "get_parameters": GetParameters,
@@ -106,6 +108,7 @@ class Learner(LifecycleNode):
         self.active = self.paused = self.started = False  # started: active once since configured
         self.exit_code, self.finished, self.stale, self.released, self.computed = 0, False, 0, -1, None
         self.rejected, self.update_seconds, self.settle_seconds = None, None, value("settle_seconds")
+        self.proposal_readers = value("proposal_readers")
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.pub_proposals = self.create_publisher(String, "~/proposals", LATCHED_QOS)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._report, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -168,6 +171,8 @@ class Learner(LifecycleNode):
 
     # -- the state machine ---------------------------------------------------
     def _tick(self) -> None:
+        if self.phase == "delivering":
+            return self._deliver()
         if self.phase in ("done", "unconfigured") or self.phase == "settling" and time.monotonic() < self.settle_until:
             return
         if self.phase == "settling":
@@ -318,9 +323,20 @@ class Learner(LifecycleNode):
             self.phase = "done"
             finish_run(p.store, self.config, p.history, p.references(), self.robot, self.refusals.values())
             self.get_logger().info(f"run complete: {p.store.root}")
-            self.finished = True
+            self.phase, self.delivery = "delivering", Delivery(self.pub_proposals, self.proposal_readers,
+                                                               DELIVERY_TIMEOUT_S)
             return
         self._release()
+
+    def _deliver(self) -> None:
+        """The run is complete; it ends once the proposals' readers (the recorder) have all of them."""
+        try:
+            if not self.delivery.done():
+                return
+        except TimeoutError as error:
+            self.get_logger().error(str(error))
+            self.exit_code = 1
+        self.phase, self.finished = "done", True
 
     def _report(self) -> None:
         p, guard = self.progress, self.agent.loop.guard

@@ -38,6 +38,8 @@ def declare_learner_parameters(node, run_dir: str) -> None:
     declare("controller_node", "controller", "the only node whose transitions and policy updates the learner "
                                              "takes, and whose θ it sets")
     declare("shadow", False, "shadow mode: compute every update, publish it on /learner/proposals, push nothing")
+    declare("proposal_readers", 0, "the run ends once this many readers of ~/proposals (the recorder) have every "
+                                   "proposal; none within 30 s is an error")
     declare("settle_seconds", 1.0, "wall seconds to take in topic history before acting (after a restart)")
 
 

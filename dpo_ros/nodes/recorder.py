@@ -31,7 +31,7 @@ from ..config_files import task_interface_path
 from ..interface import RobotInterface, load_interface
 from ..interface.commands import executed_type
 from ..interface.fields import message_class
-from .ros_common import DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS, qos_named, spin_main
+from .ros_common import CLOCK_QOS, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, qos_named, spin_main
 
 DRAIN_QUIET_S = 0.5
 DRAIN_MAX_S = 5.0
@@ -40,7 +40,7 @@ DRAIN_MAX_S = 5.0
 GRAPH_TOPICS = {
     "/transitions": (Float64MultiArray, HISTORY_QOS), "/policy_updates": (Float64MultiArray, LATCHED_QOS),
     "/learner/proposals": (String, LATCHED_QOS), "/diagnostics": (DiagnosticArray, DIAGNOSTICS_QOS),
-    "/clock": (Clock, STREAM_QOS),
+    "/clock": (Clock, CLOCK_QOS),
 }
 
 

@@ -24,6 +24,9 @@ STREAM_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, hist
 # Rewards and transitions: also kept for late joiners, so a restarted learner recovers what it missed.
 HISTORY_QOS = QoSProfile(depth=4096, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /clock: its history too, so a recorder whose reader matched after the first steps still has every tick (volatile,
+# a short run's bag lacked the first tick 1 time in 3); the time sources' best-effort volatile readers match it as well.
+CLOCK_QOS = HISTORY_QOS
 # /diagnostics as ROS tools expect it (reliable, volatile, the default depth).
 DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 DIAGNOSTICS_PERIOD_S = 1.0
