@@ -1,4 +1,5 @@
-"""spin_main's shutdown: a callback cut off by a signal's shutdown ends the node cleanly; a real error does not."""
+"""spin_main's shutdown: a callback cut off by a signal's shutdown ends the node cleanly; a real error does not; a draining
+node signalled while it is being made still drains."""
 import subprocess
 import sys
 
@@ -48,3 +49,35 @@ def test_an_rcl_error_with_the_context_alive_still_fails_the_node():
     done = run_node("broken")
     assert done.returncode != 0
     assert "a failure with the context alive" in done.stderr
+
+
+DRAINING_NODE = """
+import os
+import signal
+import sys
+
+from rclpy.node import Node
+
+from dpo_ros.nodes.ros_common import spin_main
+
+
+class Draining(Node):
+    def __init__(self):
+        super().__init__("draining")
+        os.kill(os.getpid(), signal.SIGTERM)  # what a launcher sends while the node is still starting
+        self.finished = False
+
+    def finish_soon(self):
+        print("draining", flush=True)
+        self.finished = True
+
+
+sys.exit(spin_main(lambda argv: Draining(), sys.argv, drain_on_signal=True))
+"""
+
+
+def test_a_signal_while_a_draining_node_is_being_made_is_held_until_it_can_drain():
+    done = subprocess.run([sys.executable, "-c", DRAINING_NODE], env=ros_env(new_domain()), cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == "draining\n"

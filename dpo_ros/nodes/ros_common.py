@@ -84,7 +84,17 @@ def spin_main(make_node: Callable[[list], object], args=None, drain_on_signal: b
     end_with_launcher()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO if drain_on_signal else
                SignalHandlerOptions.ALL)
-    node = None
+    node, signalled = None, []
+    if drain_on_signal:
+        # Installed before the node exists: a signal while it is being made (its readers may already take
+        # messages) is held for it, where the default action would kill it and leave its bag unclosed.
+        def drain(*_):
+            if node is None:
+                signalled.append(True)
+            else:
+                node.finish_soon()
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, drain)
     # The events executor (experimental in Jazzy's rclpy) dispatches from middleware events instead of
     # rebuilding a wait set per message: 447 vs 240–310 lockstep steps/s (python -m dpo_ros.bench ros).
     executor = EventsExecutor()
@@ -94,9 +104,8 @@ def spin_main(make_node: Callable[[list], object], args=None, drain_on_signal: b
         # What start-up allocated (modules, models, configs) is never garbage: the collector stops scanning it,
         # which shortens the full collections that would otherwise pause a control step.
         gc.freeze()
-        if drain_on_signal:
-            for signum in (signal.SIGINT, signal.SIGTERM):
-                signal.signal(signum, lambda *_: node.finish_soon())
+        if signalled:
+            node.finish_soon()
         executor.add_node(node)
         while rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=0.1)
