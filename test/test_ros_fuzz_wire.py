@@ -156,6 +156,10 @@ def test_malformed_and_forged_messages_on_every_subscribed_topic_change_nothing_
             assert any(f" {topic} " in line and "from /intruder: only /" in line
                        for line in logs[name].splitlines()), (name, topic)
             key = f"refused on {topic} from /intruder (foreign)"
-            assert int(values[key]) >= (BURST if name != "sim_bridge" else 20), (name, key, values)
+            # The simulator is the process held (SIGSTOP) while the burst goes out, and what a stopped reader was
+            # sent does not always reach it after SIGCONT (a clean clone's simulator counted 12 of the intruder's 216
+            # commands, the recorder had all; Fast DDS's shared-memory ports, likely): one refusal is this test's to
+            # see; counting a flood whole is the foreign-publisher test's (> 100, its simulator never stopped).
+            assert int(values[key]) >= (BURST if name != "sim_bridge" else 1), (name, key, values)
         if name != "learner":
             assert statuses[name].level == b"\x01", (name, statuses[name].message)  # WARN
