@@ -1,7 +1,7 @@
 """Bounded δ-MDP (eqs. 4.20, 4.23-4.24) and pessimistic interval value iteration (§2.4.1, eq. 2.29)."""
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
@@ -207,6 +207,7 @@ def _random_member(rng, rows, low, high):
 
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**31), n_rows=st.integers(1, 6), n_cols=st.integers(1, 6))
+@example(seed=605007, n_rows=4, n_cols=6)
 def test_pessimistic_probabilities_are_the_worst_member(seed, n_rows, n_cols):
     rng = np.random.default_rng(seed)
     rows, cols, low, high, _ = _random_interval_rows(rng, n_rows, n_cols)
@@ -218,8 +219,11 @@ def test_pessimistic_probabilities_are_the_worst_member(seed, n_rows, n_cols):
     expect = np.bincount(rows, weights=p * values[cols], minlength=n_rows)
     for r in range(n_rows):  # the LP minimum of Σ p v over the interval set
         idx = np.flatnonzero(rows == r)
+        # HiGHS's default feasibility tolerance (1e-7) lets it cross a bound by ~1e-7 and undercut the true
+        # minimum by ~5e-8 (seed 605007, n_rows 4, n_cols 6): the reference must be tighter than the check
         lp = linprog(values[cols[idx]], A_eq=np.ones((1, len(idx))), b_eq=[1.0],
-                     bounds=list(zip(low[idx], high[idx])), method="highs")
+                     bounds=list(zip(low[idx], high[idx])), method="highs",
+                     options={"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10})
         assert lp.status == 0
         assert expect[r] == pytest.approx(lp.fun, abs=1e-9)
     for _ in range(5):
