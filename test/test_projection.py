@@ -1,7 +1,7 @@
 """Projection (§4.3.4): nearest-optimal targets, the regularised regression, and the policies."""
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from dpo_ros.core import LinearPolicy, RBFPolicy
@@ -404,6 +404,8 @@ def test_projection_is_no_worse_than_adam_on_recorded_batches():
 
 @settings(max_examples=60, deadline=None)
 @GENERATED_PROBLEMS
+@example(seed=45, n=3, m=2, d=2, clip_share=0.0, lam=0.01)  # both descents end at one Δ in two layouts
+@example(seed=0, n=5, m=3, d=2, clip_share=0.001953125, lam=0.1)
 def test_memoised_projection_is_bit_identical_to_recomputing_every_solve(seed, n, m, d, clip_share, lam):
     # The two descents share solves, neighbours and losses through the memo; a key that missed an input
     # (the constant, the toggled entry, the free set) would hand one piece another's answer.

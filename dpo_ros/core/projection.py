@@ -120,6 +120,9 @@ def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, lam:
     memo = _Memo()
 
     def loss(delta):
+        # One layout for every Δ: the key is its bytes, which do not say the layout, and a sum's rounding
+        # follows the layout (the piece solves return column-major Δ, the start W's is row-major)
+        delta = np.ascontiguousarray(delta)
         return memo(("loss", delta.tobytes()),
                     lambda: clipped_loss(features, targets, weights, delta, lam, action_low, action_high))
 
@@ -133,6 +136,7 @@ def project(features: np.ndarray, targets: np.ndarray, weights: np.ndarray, lam:
         if best is None or value[0] < best[1][0]:
             best = (delta, value)
     delta, (loss_after, rmse_after) = best
+    delta = np.ascontiguousarray(delta)
     return ProjectionResult(weights=weights + delta, rmse_before=loss(np.zeros_like(weights))[1],
                             rmse_after=rmse_after, loss_after=loss_after,
                             step_norm=float(np.sqrt(np.sum(delta * delta))), pieces=pieces)
