@@ -45,6 +45,7 @@ from ..interface.fields import message_class
 from ..interface.observations import ObservationDecoder, finite_or_reason
 from ..interface.stamps import stamp_of
 from .controller_parameters import declare_controller_parameters
+from .delivery import flush
 from .publisher_identity import IdentifiedSubscription
 from .health import controller_health
 from .ros_common import (DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_QOS, HISTORY_QOS, LATCHED_QOS, STREAM_QOS,
@@ -147,7 +148,9 @@ class Controller(LifecycleNode):
     def _release(self) -> None:
         for sub in self.subscriptions_:
             sub.destroy()
-        for pub in (self.pub_cmd, self.pub_transition, self.pub_update):
+        publishers = (self.pub_cmd, self.pub_transition, self.pub_update)
+        flush(publishers, self.get_logger())  # the recorder and the learner have every version and transition
+        for pub in publishers:
             self.destroy_publisher(pub)
         self.destroy_timer(self.watchdog)
         self.configured = False
